@@ -1,0 +1,254 @@
+//! Scoring a lit mesh against reference surface probes (radiosity computed independently,
+//! e.g. by a path tracer).
+//!
+//! For each probe (position `p`, normal `n`, reference `B_ref`) the candidate triangle is the
+//! nearest one whose plane lies within `tol` of `p`, whose closest point lies within
+//! `tol * sqrt(2)`, and whose normal satisfies `dot(n_t, n) > min_dot`; its vertex values are
+//! interpolated barycentrically at the closest point. Per probe
+//! `err = |B - B_ref| / |B_ref|` (Euclidean norm over RGB); the overall figure is
+//! `rel_rms = sqrt(mean err^2)` over the non-emitting probes.
+
+use crate::reconstruct::LitMesh;
+use glam::DVec3;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One reference probe.
+#[derive(Clone, Debug, serde::Deserialize)]
+pub struct Probe {
+    /// Surface name.
+    pub surface: String,
+    /// Material name.
+    #[serde(default)]
+    pub material: String,
+    /// Position, m.
+    pub position: [f64; 3],
+    /// Unit normal.
+    pub normal: [f64; 3],
+    /// Reference radiosity, W/m^2.
+    #[serde(rename = "B")]
+    pub radiosity: [f64; 3],
+    /// Emitted radiance at the probe.
+    #[serde(rename = "Le", default)]
+    pub emission: [f64; 3],
+}
+
+impl Probe {
+    fn is_emitter(&self) -> bool {
+        self.material == "light" || self.emission.iter().any(|&l| l > 0.0)
+    }
+}
+
+#[derive(serde::Deserialize)]
+struct ProbeFile {
+    probes: Vec<Probe>,
+}
+
+/// Reads a probes.json file (`{"probes": [...]}`).
+pub fn load_probes(path: &Path) -> Result<Vec<Probe>, crate::io::LoadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| crate::io::LoadError::io(path, e))?;
+    let file: ProbeFile = serde_json::from_str(&text).map_err(|e| {
+        crate::io::LoadError::parse(path, Some(e.line()), &format!("malformed probes file: {e}"))
+    })?;
+    Ok(file.probes)
+}
+
+/// Error statistics over a set of probes.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Stats {
+    /// Probes counted.
+    pub n: usize,
+    /// `sqrt(mean err^2)`.
+    pub rel_rms: f64,
+    /// Largest `err`.
+    pub max_rel: f64,
+    /// `(sum B - sum B_ref) / sum B_ref` over probes and channels (signed).
+    pub bias: f64,
+}
+
+/// The score of a lit mesh.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Score {
+    /// All matched non-emitter probes.
+    pub overall: Stats,
+    /// Per surface name (emitters included).
+    pub per_surface: BTreeMap<String, Stats>,
+    /// Probes that matched no triangle.
+    pub unmatched: usize,
+}
+
+/// Matching tolerances.
+#[derive(Clone, Copy, Debug)]
+pub struct Matching {
+    /// Largest probe-to-plane and probe-to-triangle distance, m. Default 0.002.
+    pub tol: f64,
+    /// Smallest dot product of triangle and probe normals. Default 0.9.
+    pub min_dot: f64,
+}
+
+impl Default for Matching {
+    fn default() -> Self {
+        Matching {
+            tol: 0.002,
+            min_dot: 0.9,
+        }
+    }
+}
+
+/// Scores a lit mesh against probes.
+pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
+    let tris: Vec<([DVec3; 3], DVec3, [u32; 3])> = mesh
+        .triangles
+        .iter()
+        .filter_map(|t| {
+            let p = t.map(|i| mesh.positions[i as usize].as_dvec3());
+            let n = (p[1] - p[0]).cross(p[2] - p[0]);
+            (n.length() > 1e-14).then(|| (p, n.normalize(), *t))
+        })
+        .collect();
+    let mut matched: Vec<(&Probe, f64, [f64; 3])> = Vec::new();
+    let mut unmatched = 0;
+    for probe in probes {
+        let p = DVec3::from(probe.position);
+        let n = DVec3::from(probe.normal);
+        let mut best: Option<(f64, [f64; 3])> = None;
+        for (v, normal, idx) in &tris {
+            if normal.dot(n) <= matching.min_dot || (p - v[0]).dot(*normal).abs() > matching.tol {
+                continue;
+            }
+            let (d, bary) = closest_on_triangle(p, v);
+            if d > matching.tol * std::f64::consts::SQRT_2 || best.is_some_and(|b| b.0 <= d) {
+                continue;
+            }
+            let value = std::array::from_fn(|c| {
+                (0..3)
+                    .map(|k| bary[k] * mesh.radiosity[idx[k] as usize][c] as f64)
+                    .sum()
+            });
+            best = Some((d, value));
+        }
+        match best {
+            Some((_, value)) => {
+                let diff = DVec3::from(value) - DVec3::from(probe.radiosity);
+                let err = diff.length() / DVec3::from(probe.radiosity).length().max(1e-12);
+                matched.push((probe, err, value));
+            }
+            None => unmatched += 1,
+        }
+    }
+    let stats = |rows: &[&(&Probe, f64, [f64; 3])]| -> Stats {
+        if rows.is_empty() {
+            return Stats::default();
+        }
+        let n = rows.len();
+        let sum_ref: f64 = rows.iter().map(|r| r.0.radiosity.iter().sum::<f64>()).sum();
+        let sum_got: f64 = rows.iter().map(|r| r.2.iter().sum::<f64>()).sum();
+        Stats {
+            n,
+            rel_rms: (rows.iter().map(|r| r.1 * r.1).sum::<f64>() / n as f64).sqrt(),
+            max_rel: rows.iter().map(|r| r.1).fold(0.0, f64::max),
+            bias: (sum_got - sum_ref) / sum_ref,
+        }
+    };
+    let mut per_surface: BTreeMap<String, Vec<&(&Probe, f64, [f64; 3])>> = BTreeMap::new();
+    for row in &matched {
+        per_surface.entry(row.0.surface.clone()).or_default().push(row);
+    }
+    let overall: Vec<_> = matched.iter().filter(|r| !r.0.is_emitter()).collect();
+    Score {
+        overall: stats(&overall),
+        per_surface: per_surface.into_iter().map(|(k, v)| (k, stats(&v))).collect(),
+        unmatched,
+    }
+}
+
+/// A table of the score for people: per surface, then overall.
+pub fn format_score(score: &Score) -> String {
+    let mut out = format!("{:<22} {:>4} {:>9} {:>9} {:>9}\n", "surface", "n", "rel_rms", "max_rel", "bias");
+    for (name, s) in &score.per_surface {
+        out += &format!("{name:<22} {:>4} {:>9.4} {:>9.4} {:>+9.4}\n", s.n, s.rel_rms, s.max_rel, s.bias);
+    }
+    let o = &score.overall;
+    out += &format!(
+        "OVERALL (without emitter probes): n={} rel_rms={:.5} max_rel={:.4} bias={:+.5}; unmatched {}",
+        o.n, o.rel_rms, o.max_rel, o.bias, score.unmatched
+    );
+    out
+}
+
+/// Distance from `p` to triangle `t` and the barycentric coordinates of the closest point
+/// (Ericson, Real-Time Collision Detection, 5.1.5).
+fn closest_on_triangle(p: DVec3, t: &[DVec3; 3]) -> (f64, [f64; 3]) {
+    let (a, b, c) = (t[0], t[1], t[2]);
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    let bary = if d1 <= 0.0 && d2 <= 0.0 {
+        [1.0, 0.0, 0.0]
+    } else {
+        let bp = p - b;
+        let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+        let cp = p - c;
+        let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+        let vc = d1 * d4 - d3 * d2;
+        let vb = d5 * d2 - d1 * d6;
+        let va = d3 * d6 - d5 * d4;
+        if d3 >= 0.0 && d4 <= d3 {
+            [0.0, 1.0, 0.0]
+        } else if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+            let v = d1 / (d1 - d3);
+            [1.0 - v, v, 0.0]
+        } else if d6 >= 0.0 && d5 <= d6 {
+            [0.0, 0.0, 1.0]
+        } else if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+            let w = d2 / (d2 - d6);
+            [1.0 - w, 0.0, w]
+        } else if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+            let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+            [0.0, 1.0 - w, w]
+        } else {
+            let denom = 1.0 / (va + vb + vc);
+            let (v, w) = (vb * denom, vc * denom);
+            [1.0 - v - w, v, w]
+        }
+    };
+    let q = a * bary[0] + b * bary[1] + c * bary[2];
+    (p.distance(q), bary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    #[test]
+    fn interpolates_and_scores_a_linear_field_exactly() {
+        // Radiosity 1 + x over the unit square; probes at interior points.
+        let mesh = LitMesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+            normals: vec![Vec3::Z; 4],
+            radiosity: vec![[1.0; 3], [2.0; 3], [2.0; 3], [1.0; 3]],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+        };
+        let probe = |x: f64, y: f64, b: f64| Probe {
+            surface: "floor".into(),
+            material: "white".into(),
+            position: [x, y, 0.0005],
+            normal: [0.0, 0.0, 1.0],
+            radiosity: [b; 3],
+            emission: [0.0; 3],
+        };
+        let exact = [probe(0.25, 0.5, 1.25), probe(0.9, 0.1, 1.9)];
+        let s = score(&mesh, &exact, Matching::default());
+        assert_eq!(s.overall.n, 2);
+        assert!(s.overall.rel_rms < 1e-6);
+        // 10 % high on one probe of two: rel_rms = 0.1 / sqrt(2).
+        let off = [probe(0.25, 0.5, 1.25 / 1.1), probe(0.9, 0.1, 1.9)];
+        let s = score(&mesh, &off, Matching::default());
+        assert!((s.overall.rel_rms - 0.1 / 2f64.sqrt()).abs() < 1e-6);
+        // Off the mesh, or facing the other way: unmatched.
+        let mut away = probe(0.5, 0.5, 1.5);
+        away.normal = [0.0, 0.0, -1.0];
+        let s = score(&mesh, &[probe(3.0, 0.5, 1.0), away], Matching::default());
+        assert_eq!(s.unmatched, 2);
+    }
+}

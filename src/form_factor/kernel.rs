@@ -1,0 +1,161 @@
+//! The point-to-polygon form factor (Lambert; Nishita and Nakamae 1985).
+//!
+//! For a differential area at `x` with unit normal `n` and a planar polygon with vertices
+//! `p_k`, the unoccluded factor is
+//!
+//! ```text
+//! F(x -> P) = 1/(2 pi) * | sum_k  gamma_k * n . (r_k x r_{k+1}) / |r_k x r_{k+1}| |,
+//! r_k = p_k - x,   gamma_k = angle between r_k and r_{k+1}.
+//! ```
+//!
+//! It is exact for any distance, finite even for polygons touching `x`, where the
+//! point-to-point kernel `cos cos / (pi r^2)` diverges. The polygon is first clipped to the
+//! hemisphere above `x` (the formula needs it), and only its front side emits.
+
+use glam::DVec3;
+use std::f64::consts::PI;
+
+/// Most vertices a clipped polygon can have for the inputs used here (quads and triangles,
+/// plus one per clipping plane).
+const MAX_CLIPPED: usize = 8;
+
+/// Unoccluded form factor from the differential area (`x`, `n`) to the convex planar
+/// polygon `polygon` whose front normal is `polygon_normal` (unit vectors).
+///
+/// Zero when `x` is behind or in the polygon's plane, or the polygon is below x's horizon.
+pub fn point_to_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> f64 {
+    debug_assert!(polygon.len() <= MAX_CLIPPED - 1);
+    // Only the front side emits.
+    if (x - polygon[0]).dot(polygon_normal) <= 0.0 {
+        return 0.0;
+    }
+    let mut clipped = [DVec3::ZERO; MAX_CLIPPED];
+    let count = clip_to_hemisphere(x, n, polygon, &mut clipped);
+    if count < 3 {
+        return 0.0;
+    }
+    let mut sum = 0.0;
+    for k in 0..count {
+        let a = clipped[k] - x;
+        let b = clipped[(k + 1) % count] - x;
+        let c = a.cross(b);
+        let len = c.length();
+        // An edge on a line through x subtends no solid angle.
+        if len <= 1e-300 {
+            continue;
+        }
+        let gamma = len.atan2(a.dot(b));
+        sum += gamma * n.dot(c) / len;
+    }
+    (sum / (2.0 * PI)).abs()
+}
+
+/// Sutherland-Hodgman clip of a convex polygon to the half-space `n . (y - x) >= 0`.
+fn clip_to_hemisphere(x: DVec3, n: DVec3, polygon: &[DVec3], out: &mut [DVec3; MAX_CLIPPED]) -> usize {
+    let heights: [f64; MAX_CLIPPED] = std::array::from_fn(|k| {
+        polygon.get(k).map_or(0.0, |p| n.dot(*p - x))
+    });
+    let len = polygon.len();
+    if heights[..len].iter().all(|&h| h >= 0.0) {
+        out[..len].copy_from_slice(polygon);
+        return len;
+    }
+    let mut count = 0;
+    for k in 0..len {
+        let (p, q) = (polygon[k], polygon[(k + 1) % len]);
+        let (hp, hq) = (heights[k], heights[(k + 1) % len]);
+        if hp >= 0.0 {
+            out[count] = p;
+            count += 1;
+        }
+        if (hp >= 0.0) != (hq >= 0.0) {
+            let t = hp / (hp - hq);
+            out[count] = p + (q - p) * t;
+            count += 1;
+        }
+    }
+    count
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit_square_at(z: f64) -> [DVec3; 4] {
+        // Facing -z (down), counter-clockwise seen from below.
+        [
+            DVec3::new(0.0, 0.0, z),
+            DVec3::new(0.0, 1.0, z),
+            DVec3::new(1.0, 1.0, z),
+            DVec3::new(1.0, 0.0, z),
+        ]
+    }
+
+    #[test]
+    fn matches_lambert_values_of_parallel_squares() {
+        // Point factors from the parallel-squares case (Lambert's formula, exact).
+        let square = unit_square_at(1.0);
+        let cases = [
+            ((0.5, 0.5), 0.23945647),
+            ((0.25, 0.25), 0.207842584),
+            ((0.5, 0.0), 0.180368741),
+            ((0.0, 0.0), 0.138531606),
+        ];
+        for ((px, py), expected) in cases {
+            let f = point_to_polygon(DVec3::new(px, py, 0.0), DVec3::Z, &square, -DVec3::Z);
+            assert!((f - expected).abs() < 1e-8, "{f} vs {expected}");
+        }
+    }
+
+    #[test]
+    fn back_side_and_below_horizon_give_zero() {
+        let square = unit_square_at(1.0);
+        // Seen from above, the square shows its back.
+        assert_eq!(point_to_polygon(DVec3::new(0.5, 0.5, 2.0), -DVec3::Z, &square, -DVec3::Z), 0.0);
+        // Receiver facing away.
+        assert_eq!(point_to_polygon(DVec3::new(0.5, 0.5, 0.0), -DVec3::Z, &square, -DVec3::Z), 0.0);
+    }
+
+    #[test]
+    fn infinite_plane_half_hemisphere_and_clipping() {
+        // A huge wall x = 0 facing +x, seen from a floor point at its foot: half the
+        // hemisphere's projected area, 1/2.
+        let s = 1e4;
+        let wall = [
+            DVec3::new(0.0, -s, 0.0),
+            DVec3::new(0.0, s, 0.0),
+            DVec3::new(0.0, s, s),
+            DVec3::new(0.0, -s, s),
+        ];
+        let wall_normal = DVec3::X;
+        let f = point_to_polygon(DVec3::new(1e-9, 0.0, 0.0), DVec3::Z, &wall, wall_normal);
+        assert!((f - 0.5).abs() < 1e-4, "{f}");
+        // The same wall extending below the floor is clipped to the hemisphere.
+        let tall = wall.map(|p| DVec3::new(p.x, p.y, p.z - s / 2.0));
+        let f = point_to_polygon(DVec3::new(1e-9, 0.0, 0.0), DVec3::Z, &tall, wall_normal);
+        assert!((f - 0.5).abs() < 1e-4, "{f}");
+    }
+
+    #[test]
+    fn sums_to_one_inside_a_closed_cube() {
+        let x = DVec3::new(0.3, 0.6, 0.0);
+        let c = |a: f64, b: f64, d: f64| DVec3::new(a, b, d);
+        // Six inward-facing faces of the unit cube (counter-clockwise seen from inside).
+        let faces: [[DVec3; 4]; 6] = [
+            [c(0., 0., 0.), c(1., 0., 0.), c(1., 1., 0.), c(0., 1., 0.)],
+            [c(0., 0., 1.), c(0., 1., 1.), c(1., 1., 1.), c(1., 0., 1.)],
+            [c(0., 0., 0.), c(0., 0., 1.), c(1., 0., 1.), c(1., 0., 0.)],
+            [c(0., 1., 0.), c(1., 1., 0.), c(1., 1., 1.), c(0., 1., 1.)],
+            [c(0., 0., 0.), c(0., 1., 0.), c(0., 1., 1.), c(0., 0., 1.)],
+            [c(1., 0., 0.), c(1., 0., 1.), c(1., 1., 1.), c(1., 1., 0.)],
+        ];
+        let total: f64 = faces
+            .iter()
+            .map(|f| {
+                let normal = (f[1] - f[0]).cross(f[2] - f[0]).normalize();
+                point_to_polygon(x, DVec3::Z, f, normal)
+            })
+            .sum();
+        assert!((total - 1.0).abs() < 1e-12, "{total}");
+    }
+}

@@ -1,0 +1,300 @@
+//! Form factors: the fraction of the energy leaving element i that arrives at element j,
+//!
+//! ```text
+//! F_ij = 1/A_i ∫_Ai ∫_Aj cos(theta_i) cos(theta_j) / (pi r^2) V dA_j dA_i
+//!      ≈ V_ij * sum_q w_q F(x_q -> j),
+//! ```
+//!
+//! with `F(x -> j)` the closed-form point-to-polygon factor ([`kernel`]), `x_q, w_q` a
+//! midpoint quadrature over the receiver ([`sample::receiver_points`]) and `V_ij` the
+//! fraction of stratified shadow rays between the two elements that reach their end. Pairs
+//! that no polygon can block ([`blockers`]) cast no rays. In a closed unoccluded scene the
+//! rows sum to one exactly for any quadrature; reciprocity `A_i F_ij = A_j F_ji` holds to
+//! the quadrature's accuracy.
+//!
+//! Rows are computed in parallel; each pair seeds its own generator from (seed, i, j), so the
+//! result does not depend on the number of threads.
+
+pub mod blockers;
+pub mod kernel;
+pub mod sample;
+
+use crate::mesh::Mesh;
+use crate::progress::{Progress, Stage};
+use crate::visibility::Visibility;
+use blockers::Blockers;
+use glam::DVec3;
+use rayon::prelude::*;
+use sample::Rng;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// How form factors are estimated.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FormFactorSettings {
+    /// Receiver quadrature: `m x m` points per element (1 = centroid collocation). Default 1.
+    pub receiver_points: usize,
+    /// Shadow rays per element pair that something could block. Default 16.
+    pub shadow_rays: usize,
+    /// Seed of the shadow-ray sampling. Default 1.
+    pub seed: u64,
+}
+
+impl Default for FormFactorSettings {
+    fn default() -> Self {
+        FormFactorSettings {
+            receiver_points: 1,
+            shadow_rays: 16,
+            seed: 1,
+        }
+    }
+}
+
+/// Dense form factor matrix, row-major: row i holds `F_ij` for all j (f32 storage).
+#[derive(Clone, Debug)]
+pub struct FormFactors {
+    n: usize,
+    values: Vec<f32>,
+}
+
+impl FormFactors {
+    /// Bytes the matrix takes for `n` elements.
+    pub fn bytes_for(n: usize) -> u64 {
+        4 * (n as u64) * (n as u64)
+    }
+
+    /// Builds a matrix from row-major values (`n * n` of them).
+    pub fn from_rows(n: usize, values: Vec<f32>) -> Self {
+        assert_eq!(values.len(), n * n, "form factor matrix must be n x n");
+        FormFactors { n, values }
+    }
+
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether the matrix is empty.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Row i: `F_ij` for every j.
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.values[i * self.n..(i + 1) * self.n]
+    }
+
+    /// `F_ij`.
+    pub fn get(&self, i: usize, j: usize) -> f32 {
+        self.values[i * self.n + j]
+    }
+
+    /// `sum_j F_ij`.
+    pub fn row_sum(&self, i: usize) -> f64 {
+        self.row(i).iter().map(|&f| f as f64).sum()
+    }
+}
+
+/// What computing the form factors did.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct FormFactorReport {
+    /// Ordered element pairs with a non-zero factor.
+    pub pairs: u64,
+    /// Of those, pairs that nothing could block (no rays cast).
+    pub unoccluded_pairs: u64,
+    /// Shadow rays cast.
+    pub rays: u64,
+    /// Shadow rays that were blocked.
+    pub blocked_rays: u64,
+    /// Wall-clock time, s.
+    pub seconds: f64,
+}
+
+/// Geometry of one element in the precision the kernel uses.
+#[derive(Clone, Debug)]
+pub struct ElementGeometry {
+    /// Corners (the first `len` are used).
+    pub corners: [DVec3; 4],
+    /// Number of corners.
+    pub len: usize,
+    /// Unit front normal.
+    pub normal: DVec3,
+    /// Input polygon.
+    pub polygon: u32,
+}
+
+impl ElementGeometry {
+    /// Corners as a slice.
+    pub fn corners(&self) -> &[DVec3] {
+        &self.corners[..self.len]
+    }
+
+    /// Geometry of every element of a mesh.
+    pub fn of_mesh(mesh: &Mesh) -> Vec<ElementGeometry> {
+        mesh.elements
+            .iter()
+            .map(|e| {
+                let (corners, len) = mesh.corner_positions(e);
+                ElementGeometry {
+                    corners,
+                    len,
+                    normal: e.normal.as_dvec3(),
+                    polygon: e.polygon,
+                }
+            })
+            .collect()
+    }
+}
+
+/// What the transfer estimate needs besides the two ends: shared by the matrix and the
+/// final gather.
+pub struct TransferContext<'a> {
+    /// Shadow-ray caster.
+    pub visibility: &'a Visibility,
+    /// Blocker classification.
+    pub blockers: &'a Blockers,
+    /// Shadow rays per pair that could be blocked.
+    pub shadow_rays: usize,
+    /// Distance ray ends are lifted off their surfaces, m.
+    pub offset: f64,
+}
+
+/// A receiving point set: an element's quadrature points or a single point.
+pub struct Receiver<'a> {
+    /// Quadrature points and weights (summing to 1).
+    pub points: &'a [(DVec3, f64)],
+    /// Where shadow rays start from: the receiver element's corners (rays start at
+    /// stratified points on it) or a single point.
+    pub extent: &'a [DVec3],
+    /// Unit front normal.
+    pub normal: DVec3,
+    /// Input polygon the receiver lies on.
+    pub polygon: u32,
+}
+
+/// Scratch buffers reused across pairs.
+#[derive(Default)]
+pub struct Scratch {
+    origins: Vec<DVec3>,
+    targets: Vec<DVec3>,
+}
+
+/// Outcome of one receiver-source estimate.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Transfer {
+    /// Form factor with visibility.
+    pub factor: f64,
+    /// Rays cast.
+    pub rays: u32,
+    /// Rays blocked.
+    pub blocked: u32,
+}
+
+impl TransferContext<'_> {
+    /// Form factor from a receiver to a source element, with visibility.
+    pub fn transfer(&self, receiver: &Receiver, source: &ElementGeometry, rng: &mut Rng, scratch: &mut Scratch) -> Transfer {
+        let corners = source.corners();
+        let unoccluded: f64 = receiver
+            .points
+            .iter()
+            .map(|&(x, w)| w * kernel::point_to_polygon(x, receiver.normal, corners, source.normal))
+            .sum();
+        if unoccluded <= 0.0 {
+            return Transfer::default();
+        }
+        if self.shadow_rays == 0
+            || !self.blockers.any_may_block(receiver.polygon, receiver.extent, receiver.normal, source.polygon, corners, source.normal)
+        {
+            return Transfer {
+                factor: unoccluded,
+                rays: 0,
+                blocked: 0,
+            };
+        }
+        let n = self.shadow_rays;
+        if receiver.extent.len() >= 3 {
+            sample::stratified_points(receiver.extent, n, rng, &mut scratch.origins);
+        } else {
+            scratch.origins.clear();
+            scratch.origins.resize(n, receiver.extent[0]);
+        }
+        sample::stratified_points(corners, n, rng, &mut scratch.targets);
+        let mut blocked = 0u32;
+        for (o, t) in scratch.origins.iter().zip(&scratch.targets) {
+            let from = *o + receiver.normal * self.offset;
+            let to = *t + source.normal * self.offset;
+            // Rays that start behind the source (possible near shared edges) see nothing.
+            if (from - *t).dot(source.normal) <= 0.0 || self.visibility.occluded(from.as_vec3(), to.as_vec3()) {
+                blocked += 1;
+            }
+        }
+        Transfer {
+            factor: unoccluded * (n as u32 - blocked) as f64 / n as f64,
+            rays: n as u32,
+            blocked,
+        }
+    }
+}
+
+/// Computes the dense form factor matrix of a mesh.
+pub fn compute(
+    mesh: &Mesh,
+    geometry: &[ElementGeometry],
+    context: &TransferContext,
+    settings: &FormFactorSettings,
+    progress: &Progress,
+) -> (FormFactors, FormFactorReport) {
+    let start = Instant::now();
+    let n = mesh.elements.len();
+    let mut values = vec![0.0f32; n * n];
+    let done = AtomicUsize::new(0);
+    progress.start(Stage::FormFactors, n as u64);
+    let report = values
+        .par_chunks_mut(n.max(1))
+        .enumerate()
+        .map(|(i, row)| {
+            let mut report = FormFactorReport::default();
+            let mut points = Vec::new();
+            let mut scratch = Scratch::default();
+            let g = &geometry[i];
+            sample::receiver_points(g.corners(), settings.receiver_points, &mut points);
+            let receiver = Receiver {
+                points: &points,
+                extent: g.corners(),
+                normal: g.normal,
+                polygon: g.polygon,
+            };
+            for (j, f) in row.iter_mut().enumerate() {
+                // Elements of one planar polygon do not see each other.
+                if geometry[j].polygon == g.polygon {
+                    continue;
+                }
+                let mut rng = Rng::for_pair(settings.seed, i as u64, j as u64);
+                let t = context.transfer(&receiver, &geometry[j], &mut rng, &mut scratch);
+                *f = t.factor as f32;
+                if t.factor > 0.0 {
+                    report.pairs += 1;
+                    report.unoccluded_pairs += (t.rays == 0) as u64;
+                }
+                report.rays += t.rays as u64;
+                report.blocked_rays += t.blocked as u64;
+            }
+            let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress.advance(Stage::FormFactors, k as u64);
+            report
+        })
+        .reduce(FormFactorReport::default, |a, b| FormFactorReport {
+            pairs: a.pairs + b.pairs,
+            unoccluded_pairs: a.unoccluded_pairs + b.unoccluded_pairs,
+            rays: a.rays + b.rays,
+            blocked_rays: a.blocked_rays + b.blocked_rays,
+            seconds: 0.0,
+        });
+    progress.finish(Stage::FormFactors);
+    let report = FormFactorReport {
+        seconds: start.elapsed().as_secs_f64(),
+        ..report
+    };
+    (FormFactors { n, values }, report)
+}

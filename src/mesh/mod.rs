@@ -1,0 +1,364 @@
+//! Mesh: subdivision of the scene's polygons into finite elements.
+//!
+//! Each input polygon is split into elements no longer than a target edge length `h`:
+//! quads into an `nu x nv` grid of bilinear-mapped quads (`nu = ceil(max(|e0|, |e2|) / h)`),
+//! triangles into `n^2` similar triangles (`n = ceil(max |e| / h)`), other convex polygons
+//! into a fan of triangles subdivided the same way. Elements of one surface share their
+//! nodes (corner points), so reconstruction can average across element borders within a
+//! surface; elements of different surfaces never share nodes.
+//!
+//! Given a target element count instead, `h` is found by bisection on the exact count.
+
+use crate::scene::{MaterialId, Polygon, Scene, SurfaceId};
+use glam::{DVec3, Vec3};
+use std::collections::HashMap;
+
+/// Index of an element in [`Mesh::elements`].
+pub type ElementId = u32;
+
+/// Marks the unused fourth node of a triangular element.
+pub const NO_NODE: u32 = u32::MAX;
+
+/// A planar element: a triangle or a convex quad.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Element {
+    /// Corner nodes, counter-clockwise seen from the front; `nodes[3] == NO_NODE` for triangles.
+    pub nodes: [u32; 4],
+    /// Input polygon the element lies on.
+    pub polygon: u32,
+    /// Surface of that polygon.
+    pub surface: SurfaceId,
+    /// Material of that polygon.
+    pub material: MaterialId,
+    /// Area, m^2.
+    pub area: f32,
+    /// Unit front-side normal.
+    pub normal: Vec3,
+    /// Centroid (area-weighted), m.
+    pub centroid: Vec3,
+}
+
+impl Element {
+    /// Number of corners (3 or 4).
+    pub fn corner_count(&self) -> usize {
+        if self.nodes[3] == NO_NODE {
+            3
+        } else {
+            4
+        }
+    }
+
+    /// Corner node ids.
+    pub fn corners(&self) -> &[u32] {
+        &self.nodes[..self.corner_count()]
+    }
+}
+
+/// The finite-element mesh of a scene.
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    /// Node positions, m.
+    pub nodes: Vec<Vec3>,
+    /// Surface of each node.
+    pub node_surface: Vec<SurfaceId>,
+    /// Elements.
+    pub elements: Vec<Element>,
+    /// Target edge length used, m.
+    pub element_size: f64,
+}
+
+impl Mesh {
+    /// Corner positions of an element.
+    pub fn corner_positions(&self, e: &Element) -> ([DVec3; 4], usize) {
+        let mut p = [DVec3::ZERO; 4];
+        let n = e.corner_count();
+        for (k, &node) in e.corners().iter().enumerate() {
+            p[k] = self.nodes[node as usize].as_dvec3();
+        }
+        (p, n)
+    }
+
+    /// Total element area, m^2.
+    pub fn total_area(&self) -> f64 {
+        self.elements.iter().map(|e| e.area as f64).sum()
+    }
+}
+
+/// How finely to mesh.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Resolution {
+    /// Target element edge length, m.
+    ElementSize(f64),
+    /// Approximate total number of elements.
+    ElementCount(usize),
+}
+
+/// Errors from meshing.
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    /// The requested resolution is not usable.
+    #[error("invalid mesh resolution: {0}")]
+    Resolution(String),
+}
+
+/// What meshing produced.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct MeshReport {
+    /// Elements.
+    pub elements: usize,
+    /// Nodes.
+    pub nodes: usize,
+    /// Target edge length used, m.
+    pub element_size: f64,
+}
+
+/// Meshes a scene at the given resolution.
+pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
+    let h = match resolution {
+        Resolution::ElementSize(h) if h.is_finite() && h > 0.0 => h,
+        Resolution::ElementSize(h) => {
+            return Err(MeshError::Resolution(format!(
+                "element size {h} m must be positive"
+            )))
+        }
+        Resolution::ElementCount(0) => {
+            return Err(MeshError::Resolution("element count must be positive".into()))
+        }
+        Resolution::ElementCount(n) => size_for_count(scene, n),
+    };
+    let count = count_elements(scene, h);
+    if count > u32::MAX as usize / 4 {
+        return Err(MeshError::Resolution(format!(
+            "element size {h} m gives {count} elements, too many"
+        )));
+    }
+    let mut builder = Builder::default();
+    for (index, polygon) in scene.polygons.iter().enumerate() {
+        builder.polygon(index as u32, polygon, h);
+    }
+    let mesh = Mesh {
+        nodes: builder.nodes,
+        node_surface: builder.node_surface,
+        elements: builder.elements,
+        element_size: h,
+    };
+    let report = MeshReport {
+        elements: mesh.elements.len(),
+        nodes: mesh.nodes.len(),
+        element_size: h,
+    };
+    Ok((mesh, report))
+}
+
+/// Grid divisions of a polygon: quads `(nu, nv)`, triangles and fans `(n, 0)`.
+fn divisions(p: &Polygon, h: f64) -> Vec<(usize, usize)> {
+    let v: Vec<DVec3> = p.vertices.iter().map(|v| v.as_dvec3()).collect();
+    let cells = |len: f64| ((len / h).ceil() as usize).max(1);
+    if v.len() == 4 {
+        let nu = cells(v[0].distance(v[1]).max(v[3].distance(v[2])));
+        let nv = cells(v[1].distance(v[2]).max(v[0].distance(v[3])));
+        return vec![(nu, nv)];
+    }
+    (1..v.len() - 1)
+        .map(|k| {
+            let t = [v[0], v[k], v[k + 1]];
+            let longest = (0..3).map(|i| t[i].distance(t[(i + 1) % 3])).fold(0.0, f64::max);
+            (cells(longest), 0)
+        })
+        .collect()
+}
+
+fn count_elements(scene: &Scene, h: f64) -> usize {
+    scene
+        .polygons
+        .iter()
+        .flat_map(|p| divisions(p, h))
+        .map(|(a, b)| if b == 0 { a * a } else { a * b })
+        .sum()
+}
+
+/// Edge length whose element count is closest to `target` (bisection; the count is monotone).
+fn size_for_count(scene: &Scene, target: usize) -> f64 {
+    let diagonal = scene.diagonal() as f64;
+    let (mut lo, mut hi) = (diagonal * 1e-6, diagonal * 2.0);
+    for _ in 0..60 {
+        let mid = (lo * hi).sqrt();
+        if count_elements(scene, mid) > target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    // `hi` gives at most `target`; take `lo` if it is closer.
+    let (c_lo, c_hi) = (count_elements(scene, lo), count_elements(scene, hi));
+    if c_lo.abs_diff(target) < c_hi.abs_diff(target) {
+        lo
+    } else {
+        hi
+    }
+}
+
+#[derive(Default)]
+struct Builder {
+    nodes: Vec<Vec3>,
+    node_surface: Vec<SurfaceId>,
+    elements: Vec<Element>,
+    /// (surface, quantised position) -> node, so elements of a surface share nodes.
+    lookup: HashMap<(SurfaceId, [i64; 3]), u32>,
+}
+
+impl Builder {
+    fn node(&mut self, surface: SurfaceId, p: DVec3) -> u32 {
+        // 1 um quantum: far below any element size, far above f32 rounding of room-scale
+        // coordinates.
+        let key = (surface, (p * 1e6).round().as_i64vec3().to_array());
+        let nodes = &mut self.nodes;
+        let node_surface = &mut self.node_surface;
+        *self.lookup.entry(key).or_insert_with(|| {
+            nodes.push(p.as_vec3());
+            node_surface.push(surface);
+            (nodes.len() - 1) as u32
+        })
+    }
+
+    fn element(&mut self, index: u32, polygon: &Polygon, corners: &[DVec3]) {
+        let n = crate::scene::newell(&corners.iter().map(|c| c.as_vec3()).collect::<Vec<_>>());
+        let area = 0.5 * n.length();
+        if area <= 0.0 {
+            return;
+        }
+        let centroid = polygon_centroid(corners);
+        let mut nodes = [NO_NODE; 4];
+        for (k, &c) in corners.iter().enumerate() {
+            nodes[k] = self.node(polygon.surface, c);
+        }
+        self.elements.push(Element {
+            nodes,
+            polygon: index,
+            surface: polygon.surface,
+            material: polygon.material,
+            area,
+            normal: polygon.normal(),
+            centroid: centroid.as_vec3(),
+        });
+    }
+
+    fn polygon(&mut self, index: u32, polygon: &Polygon, h: f64) {
+        let v: Vec<DVec3> = polygon.vertices.iter().map(|v| v.as_dvec3()).collect();
+        let divs = divisions(polygon, h);
+        if v.len() == 4 {
+            let (nu, nv) = divs[0];
+            let at = |i: usize, j: usize| {
+                let (u, w) = (i as f64 / nu as f64, j as f64 / nv as f64);
+                (1.0 - u) * (1.0 - w) * v[0] + u * (1.0 - w) * v[1] + u * w * v[2] + (1.0 - u) * w * v[3]
+            };
+            for j in 0..nv {
+                for i in 0..nu {
+                    let c = [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)];
+                    self.element(index, polygon, &c);
+                }
+            }
+            return;
+        }
+        for (k, &(n, _)) in divs.iter().enumerate() {
+            let (a, b, c) = (v[0], v[k + 1], v[k + 2]);
+            // Barycentric lattice point (i, j): a + i/n (b - a) + j/n (c - a).
+            let at = |i: usize, j: usize| a + (b - a) * (i as f64 / n as f64) + (c - a) * (j as f64 / n as f64);
+            for j in 0..n {
+                for i in 0..n - j {
+                    self.element(index, polygon, &[at(i, j), at(i + 1, j), at(i, j + 1)]);
+                    if i + j + 1 < n {
+                        self.element(index, polygon, &[at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Area centroid of a planar convex polygon.
+pub fn polygon_centroid(corners: &[DVec3]) -> DVec3 {
+    let mut sum = DVec3::ZERO;
+    let mut weight = 0.0;
+    for k in 1..corners.len() - 1 {
+        let (a, b, c) = (corners[0], corners[k], corners[k + 1]);
+        let w = (b - a).cross(c - a).length();
+        sum += w * (a + b + c) / 3.0;
+        weight += w;
+    }
+    if weight > 0.0 {
+        sum / weight
+    } else {
+        corners.iter().sum::<DVec3>() / corners.len() as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::cornell_box;
+
+    #[test]
+    fn elements_cover_the_polygons_exactly() {
+        let scene = cornell_box();
+        let (mesh, report) = mesh(&scene, Resolution::ElementSize(0.05)).unwrap();
+        assert_eq!(report.elements, mesh.elements.len());
+        let rel = (mesh.total_area() - scene.total_area()).abs() / scene.total_area();
+        assert!(rel < 1e-5, "area mismatch {rel}");
+        for e in &mesh.elements {
+            let (p, n) = mesh.corner_positions(e);
+            for q in &p[..n] {
+                assert!(q.distance(p[0]) <= 0.05 * 1.5, "element too large");
+            }
+        }
+    }
+
+    #[test]
+    fn nodes_shared_within_surface_not_across() {
+        let scene = cornell_box();
+        let (mesh, _) = mesh(&scene, Resolution::ElementSize(0.1)).unwrap();
+        let mut uses: HashMap<u32, Vec<SurfaceId>> = HashMap::new();
+        for e in &mesh.elements {
+            for &n in e.corners() {
+                uses.entry(n).or_default().push(e.surface);
+            }
+        }
+        // Interior grid nodes are shared by four quads of one surface.
+        assert!(uses.values().any(|s| s.len() >= 4));
+        for (node, surfaces) in uses {
+            assert!(surfaces.iter().all(|&s| s == mesh.node_surface[node as usize]));
+        }
+    }
+
+    #[test]
+    fn element_count_target_is_met() {
+        let scene = cornell_box();
+        for target in [500, 2000, 8000] {
+            let (mesh, _) = mesh(&scene, Resolution::ElementCount(target)).unwrap();
+            let rel = (mesh.elements.len() as f64 - target as f64).abs() / target as f64;
+            assert!(rel < 0.1, "{} elements for target {target}", mesh.elements.len());
+        }
+    }
+
+    #[test]
+    fn triangle_subdivision_is_regular() {
+        let mut b = crate::scene::SceneBuilder::new("t");
+        let m = b.material(crate::scene::Material {
+            name: "m".into(),
+            reflectance: [0.5; 3],
+            emission: [1.0; 3],
+        });
+        b.face("g", vec![Vec3::ZERO, Vec3::X, Vec3::Y], m);
+        let scene = b.build().unwrap();
+        let (mesh, _) = mesh(&scene, Resolution::ElementSize(0.25)).unwrap();
+        // Longest edge sqrt(2) -> n = 6 -> 36 triangles of equal area.
+        assert_eq!(mesh.elements.len(), 36);
+        for e in &mesh.elements {
+            assert!((e.area - 0.5 / 36.0).abs() < 1e-6);
+            assert!(e.normal.dot(Vec3::Z) > 0.999);
+        }
+        // (n+1)(n+2)/2 lattice nodes.
+        assert_eq!(mesh.nodes.len(), 28);
+    }
+}

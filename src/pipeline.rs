@@ -1,0 +1,347 @@
+//! The whole method in one call: scene -> mesh -> form factors -> solve -> reconstruct,
+//! with settings presets, a memory guard before the big allocation, and one report.
+
+use crate::form_factor::{self, blockers::Blockers, ElementGeometry, FormFactorReport, FormFactorSettings, FormFactors, TransferContext};
+use crate::memory::{self, MemoryError};
+use crate::mesh::{self, Mesh, MeshError, MeshReport, Resolution};
+use crate::progress::Progress;
+use crate::reconstruct::{self, ElementSolution, LitMesh, ReconstructReport, ReconstructSettings};
+use crate::scene::Scene;
+use crate::solve::{self, Factorization, Method, Solution, SolveError, SolveReport, SolverSettings, System};
+use crate::visibility::{Backend, Visibility, VisibilityError};
+use glam::Vec3;
+use std::time::Instant;
+
+/// Named quality presets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Quality {
+    /// Quick look: coarse mesh, few rays, averaged vertices.
+    Preview,
+    /// Validated default: about 3 % probe error on the Cornell box.
+    Default,
+    /// Finer: about 1.5 % probe error on the Cornell box.
+    High,
+    /// As accurate as the dense method affords here.
+    Reference,
+}
+
+impl std::str::FromStr for Quality {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "preview" => Ok(Quality::Preview),
+            "default" => Ok(Quality::Default),
+            "high" => Ok(Quality::High),
+            "reference" => Ok(Quality::Reference),
+            _ => Err(format!("unknown quality '{s}' (preview, default, high, reference)")),
+        }
+    }
+}
+
+/// Everything that controls a solution.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Settings {
+    /// Mesh resolution.
+    pub resolution: Resolution,
+    /// Form factor estimation.
+    pub form_factors: FormFactorSettings,
+    /// Ray-casting backend.
+    pub visibility: Backend,
+    /// Solver.
+    pub solver: SolverSettings,
+    /// Vertex reconstruction.
+    pub reconstruct: ReconstructSettings,
+    /// Memory limit in bytes; `None`: 80 % of the memory available at start.
+    pub memory_limit: Option<u64>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings::preset(Quality::Default)
+    }
+}
+
+impl Settings {
+    /// The settings of a quality preset.
+    pub fn preset(quality: Quality) -> Self {
+        let (elements, rays, method, subdivision) = match quality {
+            Quality::Preview => (400, 4, reconstruct::Method::Average, 1),
+            Quality::Default => (1500, 16, reconstruct::Method::Gather, 2),
+            Quality::High => (4000, 32, reconstruct::Method::Gather, 2),
+            Quality::Reference => (10000, 64, reconstruct::Method::Gather, 2),
+        };
+        Settings {
+            resolution: Resolution::ElementCount(elements),
+            form_factors: FormFactorSettings {
+                shadow_rays: rays,
+                ..Default::default()
+            },
+            visibility: Backend::Auto,
+            solver: SolverSettings::default(),
+            reconstruct: ReconstructSettings {
+                method,
+                display_subdivision: subdivision,
+                shadow_rays: rays,
+            },
+            memory_limit: None,
+        }
+    }
+}
+
+/// Errors of the pipeline.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Meshing failed.
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    /// The ray caster could not be built.
+    #[error(transparent)]
+    Visibility(#[from] VisibilityError),
+    /// The job would not fit in memory.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
+    /// The solver failed.
+    #[error(transparent)]
+    Solve(#[from] SolveError),
+}
+
+/// Seconds spent per stage.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StageTimes {
+    /// Meshing.
+    pub mesh: f64,
+    /// Building the ray caster and blocker lists.
+    pub visibility: f64,
+    /// Form factors.
+    pub form_factors: f64,
+    /// Solving.
+    pub solve: f64,
+    /// Reconstruction.
+    pub reconstruct: f64,
+}
+
+/// What a run did, stage by stage.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Report {
+    /// Scene name.
+    pub scene: String,
+    /// Input polygons.
+    pub polygons: usize,
+    /// Meshing.
+    pub mesh: MeshReport,
+    /// Ray-casting backend that ran.
+    pub visibility_backend: String,
+    /// Form factors.
+    pub form_factors: FormFactorReport,
+    /// Solver.
+    pub solve: SolveReport,
+    /// Reconstruction.
+    pub reconstruct: ReconstructReport,
+    /// Estimated bytes for the form factor matrix (and factorization).
+    pub estimated_bytes: u64,
+    /// Peak resident memory of the process, bytes (0 where unknown).
+    pub peak_memory_bytes: u64,
+    /// Time per stage, s.
+    pub seconds: StageTimes,
+}
+
+/// A solved scene.
+pub struct Output {
+    /// Solution mesh.
+    pub mesh: Mesh,
+    /// Form factors (kept for relighting and analysis).
+    pub form_factors: FormFactors,
+    /// Element solution.
+    pub solution: Solution,
+    /// Display mesh with vertex radiosity.
+    pub lit: LitMesh,
+    /// What was done.
+    pub report: Report,
+}
+
+/// Bytes a dense solve of `n` elements needs with these settings.
+pub fn estimate_bytes(n: usize, method: Method) -> u64 {
+    let direct = if method == Method::Direct { Factorization::bytes_for(n, 3) } else { 0 };
+    FormFactors::bytes_for(n) + direct
+}
+
+/// Fails when `n` elements would not fit under `limit` bytes.
+pub fn check_memory(n: usize, method: Method, limit: u64) -> Result<u64, MemoryError> {
+    let needed = estimate_bytes(n, method);
+    if needed <= limit {
+        return Ok(needed);
+    }
+    let per_square = estimate_bytes(1, method) as f64;
+    let fit = (limit as f64 / per_square).sqrt().floor() as usize;
+    Err(MemoryError {
+        what: if method == Method::Direct {
+            "the dense form factor matrix and its LU factorization".into()
+        } else {
+            "the dense form factor matrix".into()
+        },
+        elements: n,
+        needed,
+        limit,
+        fit,
+    })
+}
+
+/// Triangles of every polygon (fans), for the ray caster.
+pub fn scene_triangles(scene: &Scene) -> Vec<[Vec3; 3]> {
+    scene
+        .polygons
+        .iter()
+        .flat_map(|p| (1..p.vertices.len() - 1).map(move |k| [p.vertices[0], p.vertices[k], p.vertices[k + 1]]))
+        .collect()
+}
+
+/// Runs the method on a scene.
+pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
+    let mut seconds = StageTimes::default();
+
+    // Mesh.
+    let t = Instant::now();
+    let (mesh, mesh_report) = mesh::mesh(scene, settings.resolution)?;
+    seconds.mesh = t.elapsed().as_secs_f64();
+
+    // Refuse before allocating what would not fit.
+    let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
+    let estimated_bytes = check_memory(mesh.elements.len(), settings.solver.method, limit)?;
+
+    // Visibility.
+    let t = Instant::now();
+    let visibility = Visibility::new(&scene_triangles(scene), settings.visibility)?;
+    let blockers = Blockers::new(scene);
+    seconds.visibility = t.elapsed().as_secs_f64();
+    tracing::info!("visibility backend: {}", visibility.name());
+
+    // Form factors.
+    let geometry = ElementGeometry::of_mesh(&mesh);
+    let offset = 1e-5 * scene.diagonal() as f64;
+    let context = TransferContext {
+        visibility: &visibility,
+        blockers: &blockers,
+        shadow_rays: settings.form_factors.shadow_rays,
+        offset,
+    };
+    let (form_factors, ff_report) = form_factor::compute(&mesh, &geometry, &context, &settings.form_factors, progress);
+    seconds.form_factors = ff_report.seconds;
+
+    // Solve.
+    let system = System::new(&form_factors, &mesh, scene);
+    let solution = solve::solve(&system, &settings.solver, progress)?;
+    seconds.solve = solution.report.seconds;
+
+    // Reconstruct.
+    let (lit, reconstruct_report) = match settings.reconstruct.method {
+        reconstruct::Method::Average => {
+            let t = Instant::now();
+            let lit = reconstruct::average(&mesh, &solution.radiosity);
+            let report = ReconstructReport {
+                vertices: lit.positions.len(),
+                triangles: lit.triangles.len(),
+                rays: 0,
+                seconds: t.elapsed().as_secs_f64(),
+            };
+            (lit, report)
+        }
+        reconstruct::Method::Gather => {
+            let k = settings.reconstruct.display_subdivision.max(1);
+            let display = if k == 1 {
+                mesh.clone()
+            } else {
+                mesh::mesh(scene, Resolution::ElementSize(mesh.element_size / k as f64))?.0
+            };
+            let context = TransferContext {
+                shadow_rays: settings.reconstruct.shadow_rays,
+                ..context
+            };
+            let source = ElementSolution {
+                geometry: &geometry,
+                radiosity: &solution.radiosity,
+            };
+            reconstruct::gather(scene, &display, &source, &context, settings.form_factors.seed, progress)
+        }
+    };
+    seconds.reconstruct = reconstruct_report.seconds;
+
+    let report = Report {
+        scene: scene.name.clone(),
+        polygons: scene.polygons.len(),
+        mesh: mesh_report,
+        visibility_backend: visibility.name().to_string(),
+        form_factors: ff_report,
+        solve: solution.report.clone(),
+        reconstruct: reconstruct_report,
+        estimated_bytes,
+        peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
+        seconds,
+    };
+    Ok(Output {
+        mesh,
+        form_factors,
+        solution,
+        lit,
+        report,
+    })
+}
+
+/// A camera for scenes that bring none: from in front of the bounding box (toward -z of
+/// its centre), looking at the centre with +y up, far enough to see all of it.
+pub fn default_camera(scene: &Scene) -> crate::render::Camera {
+    let (lo, hi) = scene.bounds();
+    let centre = (lo + hi) / 2.0;
+    let radius = ((hi - lo).length() / 2.0).max(1e-3);
+    let vfov_deg: f32 = 40.0;
+    let distance = radius / (vfov_deg.to_radians() / 2.0).sin();
+    crate::render::Camera {
+        eye: centre - Vec3::Z * distance,
+        target: centre,
+        up: Vec3::Y,
+        vfov_deg,
+        width: 512,
+        height: 512,
+    }
+}
+
+impl Report {
+    /// A per-stage summary for people.
+    pub fn summary(&self) -> String {
+        let ff = &self.form_factors;
+        let s = &self.solve;
+        let t = &self.seconds;
+        let ray_s = (t.form_factors + t.reconstruct).max(1e-9);
+        format!(
+            "scene {}: {} polygons, {} elements, {} nodes\n\
+             \x20 visibility    {} ({:.2} s)\n\
+             \x20 form factors  {} pairs ({} unoccluded), {} rays ({:.1} Mrays/s over rays and gather), {:.2} s\n\
+             \x20 solve         {}: {} iterations, residual {:.2e}, energy imbalance {:.1e}, {:.2} s\n\
+             \x20 reconstruct   {} vertices, {} triangles, {} rays, {:.2} s\n\
+             \x20 memory        {} estimated for the matrix, peak {}\n",
+            self.scene,
+            self.polygons,
+            self.mesh.elements,
+            self.mesh.nodes,
+            self.visibility_backend,
+            t.visibility,
+            ff.pairs,
+            ff.unoccluded_pairs,
+            ff.rays,
+            (ff.rays + self.reconstruct.rays) as f64 / 1e6 / ray_s,
+            t.form_factors,
+            s.method,
+            s.iterations,
+            s.residual,
+            s.energy.relative_imbalance.iter().fold(0.0f64, |m, x| m.max(x.abs())),
+            t.solve,
+            self.reconstruct.vertices,
+            self.reconstruct.triangles,
+            self.reconstruct.rays,
+            t.reconstruct,
+            memory::human(self.estimated_bytes),
+            memory::human(self.peak_memory_bytes),
+        )
+    }
+}

@@ -1,0 +1,229 @@
+//! Reconstruction: from element radiosities `B_j` to radiosity at the vertices of a display
+//! mesh, interpolated linearly (Gouraud) across its triangles. Two methods:
+//!
+//! - [`Method::Average`]: the vertex takes the area-weighted mean of the solution elements of
+//!   its surface around it, `B_v = sum_e A_e B_e / sum_e A_e` (the display mesh is the
+//!   solution mesh). Cheap; smooths, and biases values on surface borders toward the
+//!   interior.
+//! - [`Method::Gather`] (default): a final gather evaluates the radiosity equation at the
+//!   vertex itself from the element solution,
+//!   `B(x) = E(x) + rho(x) * sum_j F(x -> j) V(x, j) B_j`,
+//!   with the closed-form point-to-polygon kernel and shadow rays. The display mesh may be
+//!   finer than the solution mesh.
+//!
+//! Vertices are never shared between surfaces, so nothing bleeds across surfaces, materials
+//! or creases.
+
+use crate::form_factor::sample::Rng;
+use crate::form_factor::{ElementGeometry, Receiver, Scratch, TransferContext};
+use crate::mesh::Mesh;
+use crate::progress::{Progress, Stage};
+use crate::scene::Scene;
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// A triangle mesh carrying per-vertex radiosity, ready for display and export.
+///
+/// Vertices are duplicated wherever radiosity is discontinuous (surface borders,
+/// creases, material changes), so a vertex belongs to exactly one surface.
+#[derive(Clone, Debug, Default)]
+pub struct LitMesh {
+    /// Vertex positions, metres.
+    pub positions: Vec<Vec3>,
+    /// Unit front-side normal of each vertex.
+    pub normals: Vec<Vec3>,
+    /// Outgoing radiosity B of each vertex, W/m^2, linear RGB.
+    pub radiosity: Vec<[f32; 3]>,
+    /// Triangles as vertex indices, counter-clockwise seen from the front side.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// How vertex radiosity is obtained.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Area-weighted average of the surrounding elements.
+    Average,
+    /// Final gather of the radiosity equation at each vertex.
+    Gather,
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "average" => Ok(Method::Average),
+            "gather" => Ok(Method::Gather),
+            _ => Err(format!("unknown reconstruction '{s}' (average, gather)")),
+        }
+    }
+}
+
+/// Reconstruction settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReconstructSettings {
+    /// Method. Default gather.
+    pub method: Method,
+    /// Display elements per solution element edge (gather only): the display mesh has
+    /// edges this many times shorter. Default 1.
+    pub display_subdivision: usize,
+    /// Shadow rays per vertex-element pair that could be blocked (gather). Default 16.
+    pub shadow_rays: usize,
+}
+
+impl Default for ReconstructSettings {
+    fn default() -> Self {
+        ReconstructSettings {
+            method: Method::Gather,
+            display_subdivision: 1,
+            shadow_rays: 16,
+        }
+    }
+}
+
+/// What reconstruction did.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ReconstructReport {
+    /// Display vertices.
+    pub vertices: usize,
+    /// Display triangles.
+    pub triangles: usize,
+    /// Shadow rays cast by the gather.
+    pub rays: u64,
+    /// Wall-clock time, s.
+    pub seconds: f64,
+}
+
+/// Triangles and per-vertex normals of a mesh's elements (quads split along 0-2).
+fn display_topology(mesh: &Mesh) -> (Vec<[u32; 3]>, Vec<Vec3>) {
+    let mut triangles = Vec::with_capacity(mesh.elements.len() * 2);
+    let mut normals = vec![Vec3::ZERO; mesh.nodes.len()];
+    for e in &mesh.elements {
+        let c = e.corners();
+        triangles.push([c[0], c[1], c[2]]);
+        if c.len() == 4 {
+            triangles.push([c[0], c[2], c[3]]);
+        }
+        for &v in c {
+            normals[v as usize] += e.normal * e.area;
+        }
+    }
+    (triangles, normals.into_iter().map(|n| n.normalize_or_zero()).collect())
+}
+
+/// Vertex radiosity by area-weighted averaging over the solution mesh.
+pub fn average(mesh: &Mesh, radiosity: &[[f64; 3]]) -> LitMesh {
+    let mut sum = vec![[0.0f64; 3]; mesh.nodes.len()];
+    let mut weight = vec![0.0f64; mesh.nodes.len()];
+    for (e, b) in mesh.elements.iter().zip(radiosity) {
+        for &v in e.corners() {
+            for c in 0..3 {
+                sum[v as usize][c] += e.area as f64 * b[c];
+            }
+            weight[v as usize] += e.area as f64;
+        }
+    }
+    let (triangles, normals) = display_topology(mesh);
+    LitMesh {
+        positions: mesh.nodes.clone(),
+        normals,
+        radiosity: sum
+            .iter()
+            .zip(&weight)
+            .map(|(s, &w)| s.map(|x| if w > 0.0 { (x / w) as f32 } else { 0.0 }))
+            .collect(),
+        triangles,
+    }
+}
+
+/// An element solution to gather from.
+pub struct ElementSolution<'a> {
+    /// Element geometry.
+    pub geometry: &'a [ElementGeometry],
+    /// Element radiosity, W/m^2.
+    pub radiosity: &'a [[f64; 3]],
+}
+
+/// Vertex radiosity by a final gather at the nodes of `display` from an element solution.
+pub fn gather(
+    scene: &Scene,
+    display: &Mesh,
+    solution: &ElementSolution,
+    context: &TransferContext,
+    seed: u64,
+    progress: &Progress,
+) -> (LitMesh, ReconstructReport) {
+    let (geometry, radiosity) = (solution.geometry, solution.radiosity);
+    let start = Instant::now();
+    let (triangles, normals) = display_topology(display);
+    // Per node: a polygon it lies on and the mean centroid of its elements, used to nudge
+    // border nodes a hair into their surface (kernel and rays are then well defined).
+    let mut polygon = vec![0u32; display.nodes.len()];
+    let mut centroid_sum = vec![DVec3::ZERO; display.nodes.len()];
+    let mut count = vec![0u32; display.nodes.len()];
+    for e in &display.elements {
+        for &v in e.corners() {
+            polygon[v as usize] = e.polygon;
+            centroid_sum[v as usize] += e.centroid.as_dvec3();
+            count[v as usize] += 1;
+        }
+    }
+    let done = AtomicUsize::new(0);
+    let total = display.nodes.len();
+    progress.start(Stage::Gather, total as u64);
+    let results: Vec<([f32; 3], u64)> = (0..total)
+        .into_par_iter()
+        .map(|v| {
+            let x = display.nodes[v].as_dvec3();
+            let toward = centroid_sum[v] / count[v].max(1) as f64 - x;
+            let x = x + toward * 1e-3;
+            let normal = normals[v].as_dvec3();
+            let material = &scene.materials[scene.polygons[polygon[v] as usize].material as usize];
+            let points = [(x, 1.0)];
+            let receiver = Receiver {
+                points: &points,
+                extent: &[x],
+                normal,
+                polygon: polygon[v],
+            };
+            let mut scratch = Scratch::default();
+            let mut irradiance = [0.0f64; 3];
+            let mut rays = 0u64;
+            for (j, source) in geometry.iter().enumerate() {
+                if source.polygon == polygon[v] {
+                    continue;
+                }
+                let mut rng = Rng::for_pair(seed ^ 0x6761_7468_6572, v as u64, j as u64);
+                let t = context.transfer(&receiver, source, &mut rng, &mut scratch);
+                rays += t.rays as u64;
+                for c in 0..3 {
+                    irradiance[c] += t.factor * radiosity[j][c];
+                }
+            }
+            let exitance = material.exitance();
+            let b = std::array::from_fn(|c| (exitance[c] as f64 + material.reflectance[c] as f64 * irradiance[c]) as f32);
+            let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if k % 64 == 0 {
+                progress.advance(Stage::Gather, k as u64);
+            }
+            (b, rays)
+        })
+        .collect();
+    progress.finish(Stage::Gather);
+    let lit = LitMesh {
+        positions: display.nodes.clone(),
+        normals,
+        radiosity: results.iter().map(|r| r.0).collect(),
+        triangles,
+    };
+    let report = ReconstructReport {
+        vertices: lit.positions.len(),
+        triangles: lit.triangles.len(),
+        rays: results.iter().map(|r| r.1).sum(),
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    (lit, report)
+}
