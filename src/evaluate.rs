@@ -162,6 +162,180 @@ pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
     }
 }
 
+/// One check of an analytic case (`expected.json`): a point value, an area average or
+/// integral, or every vertex of a selection, with tolerances.
+#[derive(Clone, Debug, serde::Deserialize)]
+pub struct Check {
+    /// `probe`, `area_average`, `area_integral` or `every_vertex`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Name of the check.
+    pub name: String,
+    /// Probe position (probe checks).
+    #[serde(default)]
+    pub point: Option<[f64; 3]>,
+    /// Probe normal (probe checks).
+    #[serde(default)]
+    pub normal: Option<[f64; 3]>,
+    /// Faces the check covers (area and vertex checks).
+    #[serde(default)]
+    pub select: Option<Selection>,
+    /// Exact value per channel.
+    pub expected: [f64; 3],
+    /// Relative tolerance.
+    pub rel_tol: f64,
+    /// Absolute tolerance.
+    #[serde(default)]
+    pub abs_tol: f64,
+}
+
+/// Faces selected by a check: all, or those whose centroid lies in a box (and whose normal
+/// matches).
+#[derive(Clone, Debug, Default, serde::Deserialize)]
+pub struct Selection {
+    /// Select every face.
+    #[serde(default)]
+    pub all: bool,
+    /// Box `[min, max]` the face centroid must lie in.
+    #[serde(default)]
+    pub bbox: Option<[[f64; 3]; 2]>,
+    /// Normal the face must have.
+    #[serde(default)]
+    pub normal: Option<[f64; 3]>,
+}
+
+#[derive(serde::Deserialize)]
+struct CaseFile {
+    checks: Vec<Check>,
+}
+
+/// Reads the checks of an analytic case's `expected.json`.
+pub fn load_checks(path: &Path) -> Result<Vec<Check>, crate::io::LoadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| crate::io::LoadError::io(path, e))?;
+    let file: CaseFile = serde_json::from_str(&text).map_err(|e| {
+        crate::io::LoadError::parse(path, Some(e.line()), &format!("malformed case file: {e}"))
+    })?;
+    Ok(file.checks)
+}
+
+/// Outcome of one check.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct CheckResult {
+    /// Name of the check.
+    pub name: String,
+    /// Value found per channel (`None`: nothing matched).
+    pub got: Option<[f64; 3]>,
+    /// Exact value.
+    pub expected: [f64; 3],
+    /// Largest relative error over the channels.
+    pub max_rel_err: f64,
+    /// Whether every channel is within `max(rel_tol |expected|, abs_tol)`.
+    pub pass: bool,
+}
+
+/// Runs analytic checks against a lit mesh (normal agreement: dot >= 0.999).
+pub fn run_checks(mesh: &LitMesh, checks: &[Check]) -> Vec<CheckResult> {
+    const NORMAL_DOT: f64 = 0.999;
+    let tris: Vec<([DVec3; 3], DVec3, [u32; 3], f64)> = mesh
+        .triangles
+        .iter()
+        .filter_map(|t| {
+            let p = t.map(|i| mesh.positions[i as usize].as_dvec3());
+            let n = (p[1] - p[0]).cross(p[2] - p[0]);
+            (n.length() > 0.0).then(|| (p, n.normalize(), *t, 0.5 * n.length()))
+        })
+        .collect();
+    let value = |idx: &[u32; 3], bary: [f64; 3]| -> [f64; 3] {
+        std::array::from_fn(|c| (0..3).map(|k| bary[k] * mesh.radiosity[idx[k] as usize][c] as f64).sum())
+    };
+    let selected = |sel: &Selection| -> Vec<usize> {
+        (0..tris.len())
+            .filter(|&t| {
+                let (p, n, _, _) = &tris[t];
+                let centroid = (p[0] + p[1] + p[2]) / 3.0;
+                let in_box = sel.bbox.is_none_or(|[lo, hi]| {
+                    centroid.cmpge(DVec3::from(lo)).all() && centroid.cmple(DVec3::from(hi)).all()
+                });
+                let facing = sel.normal.is_none_or(|m| n.dot(DVec3::from(m)) >= NORMAL_DOT);
+                sel.all || (in_box && facing)
+            })
+            .collect()
+    };
+    checks
+        .iter()
+        .map(|check| {
+            let got = match check.kind.as_str() {
+                "probe" => {
+                    let p = DVec3::from(check.point.unwrap_or_default());
+                    let n = DVec3::from(check.normal.unwrap_or_default());
+                    // Prefer a triangle containing the point; else the nearest within 2 cm.
+                    let mut best: Option<(f64, [f64; 3])> = None;
+                    for (v, normal, idx, _) in &tris {
+                        if normal.dot(n) < NORMAL_DOT {
+                            continue;
+                        }
+                        let (d, bary) = closest_on_triangle(p, v);
+                        if d <= 0.02 && best.is_none_or(|b| d < b.0) {
+                            best = Some((d, value(idx, bary)));
+                        }
+                    }
+                    best.map(|b| b.1)
+                }
+                "area_average" | "area_integral" | "every_vertex" => {
+                    let faces = selected(check.select.as_ref().unwrap_or(&Selection::default()));
+                    if faces.is_empty() {
+                        None
+                    } else if check.kind == "every_vertex" {
+                        // The vertex farthest from the expectation.
+                        faces
+                            .iter()
+                            .flat_map(|&t| tris[t].2)
+                            .map(|v| mesh.radiosity[v as usize].map(|x| x as f64))
+                            .max_by(|a, b| rel_err(a, &check.expected).total_cmp(&rel_err(b, &check.expected)))
+                    } else {
+                        let mut sum = [0.0; 3];
+                        let mut area = 0.0;
+                        for &t in &faces {
+                            let (_, _, idx, a) = &tris[t];
+                            let mean = value(idx, [1.0 / 3.0; 3]);
+                            for c in 0..3 {
+                                sum[c] += a * mean[c];
+                            }
+                            area += a;
+                        }
+                        Some(if check.kind == "area_average" { sum.map(|s| s / area) } else { sum })
+                    }
+                }
+                _ => None,
+            };
+            let max_rel_err = got.map_or(f64::INFINITY, |g| rel_err(&g, &check.expected));
+            let pass = got.is_some_and(|g| {
+                (0..3).all(|c| (g[c] - check.expected[c]).abs() <= (check.rel_tol * check.expected[c].abs()).max(check.abs_tol))
+            });
+            CheckResult {
+                name: check.name.clone(),
+                got,
+                expected: check.expected,
+                max_rel_err,
+                pass,
+            }
+        })
+        .collect()
+}
+
+fn rel_err(got: &[f64; 3], expected: &[f64; 3]) -> f64 {
+    (0..3)
+        .map(|c| {
+            let d = (got[c] - expected[c]).abs();
+            if expected[c] != 0.0 {
+                d / expected[c].abs()
+            } else {
+                d
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
 /// A table of the score for people: per surface, then overall.
 pub fn format_score(score: &Score) -> String {
     let mut out = format!("{:<22} {:>4} {:>9} {:>9} {:>9}\n", "surface", "n", "rel_rms", "max_rel", "bias");

@@ -446,7 +446,7 @@ fn surface_segment(rng: &mut Pcg32, triangles: &[[Vec3; 3]]) -> (Vec3, Vec3) {
     if triangles.is_empty() {
         return (rng.next_vec3(), rng.next_vec3());
     }
-    let mut point = |rng: &mut Pcg32| {
+    let point = |rng: &mut Pcg32| {
         let [a, b, c] = triangles[rng.next_u32() as usize % triangles.len()];
         // Uniform on the triangle: fold the unit square onto it.
         let (mut u, mut v) = (rng.next_f32(), rng.next_f32());
