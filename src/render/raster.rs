@@ -9,7 +9,7 @@
 //!    sizes, so they fit fixed point however close a triangle comes to the eye. A new vertex
 //!    is always interpolated from the inside end of the edge to the outside end, so two
 //!    triangles sharing a clipped edge get the same vertex.
-//! 3. Snap vertices to a fixed-point grid of 1/256 sample and evaluate edge functions in
+//! 3. Snap vertices to a fixed-point grid of about 1/256 pixel and evaluate edge functions in
 //!    `i64`: exact, so the top-left rule covers every sample on a shared edge exactly once
 //!    (no cracks, no double coverage).
 //! 4. Bin the screen triangles into 32x32-pixel tiles in mesh order; tiles are rendered in
@@ -20,18 +20,26 @@
 //!    `1/w` (larger is nearer), `L = (L/w) / (1/w)`; then a box filter over the `n x n`
 //!    samples of each pixel (summed in f64).
 //!
-//! Samples sit at `((i + (a + 1/2) / n), (j + (b + 1/2) / n))` for pixel `(i, j)`,
-//! `a, b in 0..n`. Facing is decided by the winding on screen: counter-clockwise as seen is the
-//! front; back sides are black but write depth.
+//! Sample pattern: `n x n` per pixel, one in each of the `n x n` cells of the pixel (as a
+//! regular grid), sheared so that all `N = n^2` samples have distinct x and distinct y
+//! offsets ("n-rooks"): sample `(a, b)`, `a, b in 0..n`, of pixel `(i, j)` sits at
+//!
+//! ```text
+//! x = i + (a n + b + 1/2) / N,    y = j + (b n + a + 1/2) / N
+//! ```
+//!
+//! A regular grid resolves the coverage of a horizontal or vertical edge in steps of `1/n` of
+//! a pixel; this pattern in steps of `1/N` at the same cost, which matters for axis-aligned
+//! scenes such as the Cornell box, where the light's edges dominate the image error.
+//!
+//! Facing is decided by the winding on screen: counter-clockwise as seen is the front; back
+//! sides are black but write depth.
 
 use super::{Camera, Image, RenderReport};
 use crate::reconstruct::LitMesh;
 use glam::Vec3;
 use rayon::prelude::*;
 
-/// Fixed-point sub-sample precision: 8 bits. With at most 65,536 pixels x 16 samples per side
-/// and the ±1.5-image guard band, coordinates stay below 2^29 and edge functions below 2^61.
-const SUB: i64 = 1 << 8;
 /// Guard band: clip at `|x_c| <= GUARD w` (twice the view's half-width).
 const GUARD: f32 = 2.0;
 /// Near plane distance as a fraction of the scene size (bounding box diagonal plus the eye's
@@ -128,7 +136,7 @@ fn clip(poly: &mut Polygon, near: f32) {
     }
 }
 
-/// An affine function of sample coordinates: `value + dx (x - x_o) + dy (y - y_o)`.
+/// An affine function of fine coordinates: `value + dx (x - x_o) + dy (y - y_o)`.
 #[derive(Clone, Copy, Debug, Default)]
 struct Plane {
     value: f32,
@@ -136,19 +144,19 @@ struct Plane {
     dy: f32,
 }
 
-/// A triangle ready to rasterize: fixed-point sample coordinates, positively oriented
-/// (clockwise on screen, y down), with `1/w` and `L/w` as screen-space planes.
+/// A triangle ready to rasterize: fixed-point coordinates, positively oriented (clockwise on
+/// screen, y down), with `1/w` and `L/w` as screen-space planes.
 #[derive(Clone, Debug)]
 struct ScreenTriangle {
     x: [i64; 3],
     y: [i64; 3],
-    /// Plane origin `(x_o, y_o)`, sample units.
+    /// Plane origin `(x_o, y_o)`, fine units.
     origin: [f64; 2],
     inv_w: Plane,
     radiance_over_w: [Plane; 3],
     /// Set when all vertices have the same radiance: written as is, bit-exact.
     flat: Option<[f32; 3]>,
-    /// Inclusive sample bounds, clamped to the image: x0, x1, y0, y1.
+    /// Inclusive bounds, clamped to the image: fine columns x0, x1; pixel rows y0, y1.
     bounds: [i64; 4],
 }
 
@@ -167,21 +175,51 @@ fn div_ceil(a: i64, b: i64) -> i64 {
     -(-a).div_euclid(b)
 }
 
-/// Everything triangle setup needs about the frame.
+/// The sampling grid and what triangle setup needs about the frame.
+///
+/// Coordinates are in fine units of `1/N` pixel, `N = n^2`, and fixed point has `fixed`
+/// steps per fine unit. Sample `m = a n + b` (`a, b in 0..n`) of pixel `(i, j)` sits at fine
+/// `(i N + m + 1/2, j N + perm[m] + 1/2)` with `perm[m] = b n + a`.
 struct Frame {
     near: f32,
-    /// Samples across and down the image.
-    samples_x: i64,
-    samples_y: i64,
+    /// Samples per pixel side `n`.
+    n: i64,
+    /// Samples per pixel `N = n^2`.
+    per_pixel: i64,
+    /// Fixed-point steps per fine unit (even, so sample centres are integers): about 256
+    /// steps per pixel, at least 2 per fine unit. Coordinates stay below 1.5 x 65,536 x 768
+    /// < 2^27 and edge functions below 2^56.
+    fixed: i64,
+    /// Image size, pixels.
+    width: i64,
+    height: i64,
 }
 
 impl Frame {
-    /// Sample coordinates of a clipped vertex (x right, y down).
+    fn new(near: f32, width: u32, height: u32, n: u32) -> Self {
+        let per_pixel = i64::from(n * n);
+        Self {
+            near,
+            n: i64::from(n),
+            per_pixel,
+            fixed: 2 * (128 + per_pixel - 1) / per_pixel,
+            width: i64::from(width),
+            height: i64::from(height),
+        }
+    }
+
+    /// Vertical fine offset of the sample in column `m` of a pixel.
+    fn perm(&self, m: i64) -> i64 {
+        (m % self.n) * self.n + m / self.n
+    }
+
+    /// Fine coordinates of a clipped vertex (x right, y down).
     fn screen(&self, v: &ClipVertex) -> [f64; 2] {
         let (nx, ny) = (f64::from(v.x / v.w), f64::from(v.y / v.w));
+        let n = self.per_pixel as f64;
         [
-            (nx + 1.0) * 0.5 * self.samples_x as f64,
-            (1.0 - ny) * 0.5 * self.samples_y as f64,
+            (nx + 1.0) * 0.5 * (self.width as f64 * n),
+            (1.0 - ny) * 0.5 * (self.height as f64 * n),
         ]
     }
 
@@ -212,11 +250,13 @@ impl Frame {
         corners.iter().for_each(|&v| poly.push(v));
         clip(&mut poly, self.near);
         let before = out.len();
+        let fixed = self.fixed;
+        let row = self.per_pixel * fixed;
         // Fan-triangulate the convex clipped polygon.
         for k in 1..poly.len.saturating_sub(1) {
             let mut v = [poly.vertices[0], poly.vertices[k], poly.vertices[k + 1]];
             let mut f = v.map(|q| self.screen(&q));
-            let snap = |c: f64| (c * SUB as f64).round() as i64;
+            let snap = |c: f64| (c * fixed as f64).round() as i64;
             let mut p = f.map(|c| (snap(c[0]), snap(c[1])));
             let area2 =
                 (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[1].1 - p[0].1) * (p[2].0 - p[0].0);
@@ -233,24 +273,29 @@ impl Frame {
                 counts.back_facing += 1;
             }
             let (xs, ys) = (p.map(|q| q.0), p.map(|q| q.1));
+            let (min_x, max_x) = (xs.iter().min(), xs.iter().max());
+            let (min_y, max_y) = (ys.iter().min(), ys.iter().max());
+            let (Some(&min_x), Some(&max_x), Some(&min_y), Some(&max_y)) =
+                (min_x, max_x, min_y, max_y)
+            else {
+                continue;
+            };
             let bounds = [
-                div_ceil(xs.iter().min().copied().unwrap_or(0) - SUB / 2, SUB).max(0),
-                div_floor(xs.iter().max().copied().unwrap_or(0) - SUB / 2, SUB)
-                    .min(self.samples_x - 1),
-                div_ceil(ys.iter().min().copied().unwrap_or(0) - SUB / 2, SUB).max(0),
-                div_floor(ys.iter().max().copied().unwrap_or(0) - SUB / 2, SUB)
-                    .min(self.samples_y - 1),
+                div_ceil(min_x - fixed / 2, fixed).max(0),
+                div_floor(max_x - fixed / 2, fixed).min(self.width * self.per_pixel - 1),
+                div_floor(min_y, row).max(0),
+                div_floor(max_y, row).min(self.height - 1),
             ];
             if bounds[0] > bounds[1] || bounds[2] > bounds[3] {
                 continue;
             }
-            // Interpolate on the unsnapped positions (snapping moves vertices by up to 1/512
-            // sample, enough to bias steep gradients); fall back to the snapped ones for
+            // Interpolate on the unsnapped positions (snapping moves vertices by up to half a
+            // fixed step, enough to bias steep gradients); fall back to the snapped ones for
             // slivers whose unsnapped area vanishes or flips.
             let det = (f[1][0] - f[0][0]) * (f[2][1] - f[0][1])
                 - (f[1][1] - f[0][1]) * (f[2][0] - f[0][0]);
-            if det * (SUB * SUB) as f64 <= 0.5 * area2.abs() as f64 {
-                f = p.map(|q| [q.0 as f64 / SUB as f64, q.1 as f64 / SUB as f64]);
+            if det * (fixed * fixed) as f64 <= 0.5 * area2.abs() as f64 {
+                f = p.map(|q| [q.0 as f64 / fixed as f64, q.1 as f64 / fixed as f64]);
             }
             let inv_w = v.map(|q| 1.0 / q.w);
             let shade = |r: [f32; 3]| if front { r } else { [0.0; 3] };
@@ -287,7 +332,8 @@ fn plane(f: &[[f64; 2]; 3], values: [f32; 3]) -> Plane {
     }
 }
 
-/// Sample buffers of one tile.
+/// Sample buffers of one tile: `N` samples per pixel, row-major by pixel row, a pixel's
+/// samples contiguous.
 struct TileBuffers {
     depth: Vec<f32>,
     radiance: Vec<[f32; 3]>,
@@ -296,99 +342,105 @@ struct TileBuffers {
 /// Draws the triangles `list` into the tile of pixels `[px0, px1) x [py0, py1)` and returns
 /// its box-filtered pixels, row-major.
 fn render_tile(
+    frame: &Frame,
     triangles: &[ScreenTriangle],
     list: &[u32],
     rect: [u32; 4],
-    n: u32,
     buffers: &mut TileBuffers,
 ) -> Vec<[f32; 3]> {
-    let [px0, px1, py0, py1] = rect;
+    let [px0, px1, py0, py1] = rect.map(i64::from);
     let (tw, th) = ((px1 - px0) as usize, (py1 - py0) as usize);
     if list.is_empty() {
         return vec![[0.0; 3]; tw * th];
     }
-    let n_us = n as usize;
-    let stride = tw * n_us;
-    let samples = stride * th * n_us;
+    let per_pixel = frame.per_pixel;
+    let fixed = frame.fixed;
+    let stride = tw * per_pixel as usize;
     buffers.depth.clear();
-    buffers.depth.resize(samples, 0.0);
+    buffers.depth.resize(stride * th, 0.0);
     buffers.radiance.clear();
-    buffers.radiance.resize(samples, [0.0; 3]);
-    let (sx0, sy0) = (i64::from(px0 * n), i64::from(py0 * n));
-    let (sx1, sy1) = (i64::from(px1 * n) - 1, i64::from(py1 * n) - 1);
+    buffers.radiance.resize(stride * th, [0.0; 3]);
+    let perm: Vec<i64> = (0..per_pixel).map(|m| frame.perm(m)).collect();
+    let (fx0, fx1) = (px0 * per_pixel, px1 * per_pixel - 1);
 
     for &index in list {
         let t = &triangles[index as usize];
-        let (x0, x1) = (t.bounds[0].max(sx0), t.bounds[1].min(sx1));
-        let (y0, y1) = (t.bounds[2].max(sy0), t.bounds[3].min(sy1));
+        let (x0, x1) = (t.bounds[0].max(fx0), t.bounds[1].min(fx1));
+        let (y0, y1) = (t.bounds[2].max(py0), t.bounds[3].min(py1 - 1));
         if x0 > x1 || y0 > y1 {
             continue;
         }
         // Edge i runs from vertex i+1 to vertex i+2: E_i(p) = (b - a) x (p - a), positive
-        // inside, stepped exactly in integers.
+        // inside, stepped exactly in integers: -dy per fixed step in x, dx in y.
         let mut step_x = [0i64; 3];
-        let mut step_y = [0i64; 3];
+        let mut step_row = [0i64; 3];
+        let mut per_perm = [0i64; 3];
         let mut origin = [0i64; 3];
         let mut threshold = [0i64; 3];
-        let (fx, fy) = (x0 * SUB + SUB / 2, y0 * SUB + SUB / 2);
+        // Fixed-point position of fine column x0 at perm offset 0 in pixel row y0.
+        let (ox, oy) = (x0 * fixed + fixed / 2, y0 * per_pixel * fixed + fixed / 2);
         for i in 0..3 {
             let (a, b) = ((i + 1) % 3, (i + 2) % 3);
             let (dx, dy) = (t.x[b] - t.x[a], t.y[b] - t.y[a]);
-            step_x[i] = -dy * SUB;
-            step_y[i] = dx * SUB;
-            origin[i] = dx * (fy - t.y[a]) - dy * (fx - t.x[a]);
+            step_x[i] = -dy * fixed;
+            step_row[i] = dx * per_pixel * fixed;
+            per_perm[i] = dx * fixed;
+            origin[i] = dx * (oy - t.y[a]) - dy * (ox - t.x[a]);
             // Top-left rule (clockwise on screen): a top edge runs right, a left edge up.
             let top_left = (dy == 0 && dx > 0) || dy < 0;
             threshold[i] = if top_left { 0 } else { 1 };
         }
-        // Plane values at the first sample centre of a row, then per-column steps.
+        // Plane values at fine column x0, perm offset 0 of a row; then per column and offset.
         let at_row = |p: &Plane, y: i64| {
-            let ox = (x0 as f64 + 0.5 - t.origin[0]) as f32;
-            let oy = (y as f64 + 0.5 - t.origin[1]) as f32;
-            p.value + p.dx * ox + p.dy * oy
+            let dx = (x0 as f64 + 0.5 - t.origin[0]) as f32;
+            let dy = ((y * per_pixel) as f64 + 0.5 - t.origin[1]) as f32;
+            p.value + p.dx * dx + p.dy * dy
         };
         let r = &t.radiance_over_w;
         for y in y0..=y1 {
-            let row = y - y0;
-            let mut e: [i64; 3] = std::array::from_fn(|i| origin[i] + row * step_y[i]);
-            let base = (y - sy0) as usize * stride;
+            let mut e: [i64; 3] = std::array::from_fn(|i| origin[i] + (y - y0) * step_row[i]);
+            let base = (y - py0) as usize * stride;
             let q0 = at_row(&t.inv_w, y);
             let r0 = [at_row(&r[0], y), at_row(&r[1], y), at_row(&r[2], y)];
+            let mut m = x0.rem_euclid(per_pixel) as usize;
             for x in x0..=x1 {
-                if e[0] >= threshold[0] && e[1] >= threshold[1] && e[2] >= threshold[2] {
-                    let dx = (x - x0) as f32;
-                    let q = q0 + t.inv_w.dx * dx;
-                    let s = base + (x - sx0) as usize;
+                let off = perm[m];
+                let covered = (0..3).all(|i| e[i] + off * per_perm[i] >= threshold[i]);
+                if covered {
+                    let (dx, dy) = ((x - x0) as f32, off as f32);
+                    let q = q0 + t.inv_w.dx * dx + t.inv_w.dy * dy;
+                    let s = base + (x - fx0) as usize;
                     if q > buffers.depth[s] {
                         buffers.depth[s] = q;
-                        buffers.radiance[s] = t
-                            .flat
-                            .unwrap_or_else(|| std::array::from_fn(|c| (r0[c] + r[c].dx * dx) / q));
+                        buffers.radiance[s] = t.flat.unwrap_or_else(|| {
+                            std::array::from_fn(|c| (r0[c] + r[c].dx * dx + r[c].dy * dy) / q)
+                        });
                     }
                 }
                 e = std::array::from_fn(|i| e[i] + step_x[i]);
+                m += 1;
+                if m == per_pixel as usize {
+                    m = 0;
+                }
             }
         }
     }
 
-    // Box filter: the mean over each pixel's n x n samples.
-    let scale = 1.0 / f64::from(n * n);
-    let mut pixels = Vec::with_capacity(tw * th);
-    for j in 0..th {
-        for i in 0..tw {
+    // Box filter: the mean over each pixel's N samples (contiguous).
+    let scale = 1.0 / per_pixel as f64;
+    buffers
+        .radiance
+        .chunks_exact(per_pixel as usize)
+        .map(|samples| {
             let mut sum = [0f64; 3];
-            for b in 0..n_us {
-                let row = (j * n_us + b) * stride + i * n_us;
-                for r in &buffers.radiance[row..row + n_us] {
-                    for (s, &v) in sum.iter_mut().zip(r) {
-                        *s += f64::from(v);
-                    }
+            for r in samples {
+                for (s, &v) in sum.iter_mut().zip(r) {
+                    *s += f64::from(v);
                 }
             }
-            pixels.push(sum.map(|s| (s * scale) as f32));
-        }
-    }
-    pixels
+            sum.map(|s| (s * scale) as f32)
+        })
+        .collect()
 }
 
 /// Rasterizes `mesh` (validated by the caller) with `n x n` samples per pixel.
@@ -428,11 +480,8 @@ pub(super) fn rasterize(mesh: &LitMesh, camera: &Camera, n: u32) -> (Image, Rend
         |(lo, hi), &p| (lo.min(p), hi.max(p)),
     );
     let size = (hi - lo).length() + (0.5 * (lo + hi) - camera.eye).length();
-    let frame = Frame {
-        near: (NEAR_FRACTION * size).max(f32::MIN_POSITIVE),
-        samples_x: i64::from(width * n),
-        samples_y: i64::from(height * n),
-    };
+    let near = (NEAR_FRACTION * size).max(f32::MIN_POSITIVE);
+    let frame = Frame::new(near, width, height, n);
 
     // Set up screen triangles in parallel chunks, kept in mesh order.
     let chunks: Vec<(Vec<ScreenTriangle>, SetupCounts)> = mesh
@@ -460,9 +509,11 @@ pub(super) fn rasterize(mesh: &LitMesh, camera: &Camera, n: u32) -> (Image, Rend
     let tiles_x = width.div_ceil(TILE);
     let tiles_y = height.div_ceil(TILE);
     let mut bins: Vec<Vec<u32>> = vec![Vec::new(); (tiles_x * tiles_y) as usize];
-    let tile_samples = i64::from(TILE * n);
+    let tile_columns = i64::from(TILE) * frame.per_pixel;
+    let tile_rows = i64::from(TILE);
     for (index, t) in triangles.iter().enumerate() {
-        let [x0, x1, y0, y1] = t.bounds.map(|b| (b / tile_samples) as u32);
+        let [x0, x1] = [t.bounds[0], t.bounds[1]].map(|b| (b / tile_columns) as u32);
+        let [y0, y1] = [t.bounds[2], t.bounds[3]].map(|b| (b / tile_rows) as u32);
         for ty in y0..=y1 {
             for tx in x0..=x1 {
                 bins[(ty * tiles_x + tx) as usize].push(index as u32);
@@ -487,7 +538,7 @@ pub(super) fn rasterize(mesh: &LitMesh, camera: &Camera, n: u32) -> (Image, Rend
                     ty * TILE,
                     ((ty + 1) * TILE).min(height),
                 ];
-                render_tile(&triangles, list, rect, n, buffers)
+                render_tile(&frame, &triangles, list, rect, buffers)
             },
         )
         .collect();
@@ -606,6 +657,8 @@ mod tests {
     fn quad_covering_half_the_view_covers_half_the_pixels() {
         let cam = camera(60.0, 40, 30);
         let n = 3;
+        // The sheared pattern resolves axis-aligned edges to 1/9 pixel (a 3x3 grid: 1/3).
+        let tolerance = 1.0 / (n * n) as f32;
         // Aligned with the pixel grid (x = 0 is the image centre) and not (x = 0.37).
         for edge_x in [0.0f32, 0.37] {
             let m = facing_quad(edge_x, 10.0, -10.0, 10.0, 2.0, [PI; 3]);
@@ -615,7 +668,7 @@ mod tests {
             for y in 0..cam.height {
                 let covered: f32 = (0..cam.width).map(|x| image.pixel(x, y)[0]).sum();
                 assert!(
-                    (covered - edge).abs() <= 1.0 / n as f32,
+                    (covered - edge).abs() <= tolerance,
                     "row {y}: {covered} vs {edge}"
                 );
             }
@@ -625,6 +678,17 @@ mod tests {
                 assert_eq!(image.pixel(19, 0), [1.0; 3]);
                 assert_eq!(image.pixel(20, 29), [0.0; 3]);
             }
+        }
+        // A horizontal edge: the quad covers the rows above world y = 0.123.
+        let m = facing_quad(-10.0, 10.0, 0.123, 10.0, 2.0, [PI; 3]);
+        let image = render(&m, &cam, &settings(n)).unwrap();
+        let edge = cam.project(Vec3::new(0.0, 0.123, 2.0)).unwrap().y;
+        for x in 0..cam.width {
+            let covered: f32 = (0..cam.height).map(|y| image.pixel(x, y)[0]).sum();
+            assert!(
+                (covered - edge).abs() <= tolerance,
+                "column {x}: {covered} vs {edge}"
+            );
         }
     }
 
