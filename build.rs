@@ -16,22 +16,25 @@ fn main() {
         return;
     }
     match find_embree() {
-        // Tell the linker where it is, in case that is not a default directory.
-        Some(dir) => println!("cargo:rustc-link-search=native={}", dir.display()),
+        // Tell the linker about a directory it would not search by itself.
+        Some((dir, true)) => println!("cargo:rustc-link-search=native={}", dir.display()),
+        Some((_, false)) => {}
         None => {
             eprintln!(
                 "error: Embree 3 not found: install it (Debian: apt-get install libembree-dev) \
                  or build without it: cargo build --no-default-features\n\
                  (searched pkg-config `embree3`, $EMBREE_DIR/lib, $LIBRARY_PATH, /usr/lib, \
-                 /usr/lib/<arch>-linux-gnu, /usr/lib64, /usr/local/lib)"
+                 /usr/lib/<arch>-linux-gnu, /usr/lib64, /usr/local/lib, /opt/homebrew/lib)"
             );
             exit(1);
         }
     }
 }
 
-/// The directory holding the Embree 3 library to link, if any.
-fn find_embree() -> Option<PathBuf> {
+/// The directory holding the Embree 3 library to link, if any, and whether the linker needs
+/// to be told about it (system directories, `$LIBRARY_PATH` and `$EMBREE_DIR/lib`, which the
+/// `embree3` crate adds, it finds by itself).
+fn find_embree() -> Option<(PathBuf, bool)> {
     let target_os = env::var("CARGO_CFG_TARGET_OS").unwrap_or_default();
     let target_arch = env::var("CARGO_CFG_TARGET_ARCH").unwrap_or_default();
     let names: &[&str] = match target_os.as_str() {
@@ -40,16 +43,16 @@ fn find_embree() -> Option<PathBuf> {
         _ => &["libembree3.so", "libembree3.a"],
     };
 
-    let mut dirs: Vec<PathBuf> = Vec::new();
+    let mut dirs: Vec<(PathBuf, bool)> = Vec::new();
     if let Some(dir) = pkg_config_libdir() {
-        dirs.push(dir);
+        dirs.push((dir, true));
     }
     if let Some(root) = env::var_os("EMBREE_DIR") {
-        dirs.push(Path::new(&root).join("lib"));
-        dirs.push(Path::new(&root).join("lib64"));
+        dirs.push((Path::new(&root).join("lib"), false));
+        dirs.push((Path::new(&root).join("lib64"), true));
     }
     if let Some(paths) = env::var_os("LIBRARY_PATH") {
-        dirs.extend(env::split_paths(&paths));
+        dirs.extend(env::split_paths(&paths).map(|dir| (dir, false)));
     }
     dirs.extend(
         [
@@ -59,10 +62,10 @@ fn find_embree() -> Option<PathBuf> {
             "/usr/local/lib".to_owned(),
             "/opt/homebrew/lib".to_owned(),
         ]
-        .map(PathBuf::from),
+        .map(|dir| (PathBuf::from(dir), false)),
     );
     dirs.into_iter()
-        .find(|dir| names.iter().any(|name| dir.join(name).is_file()))
+        .find(|(dir, _)| names.iter().any(|name| dir.join(name).is_file()))
 }
 
 /// `pkg-config --variable=libdir embree3`, if pkg-config and the package are there.

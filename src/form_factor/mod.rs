@@ -160,24 +160,24 @@ pub struct TransferContext<'a> {
     pub offset: f64,
 }
 
-/// A receiving point set: an element's quadrature points or a single point.
+/// A receiving point set: an element's quadrature points or a single point. Shadow rays
+/// start from these points, so visibility is estimated where the kernel is evaluated.
 pub struct Receiver<'a> {
     /// Quadrature points and weights (summing to 1).
     pub points: &'a [(DVec3, f64)],
-    /// Where shadow rays start from: the receiver element's corners (rays start at
-    /// stratified points on it) or a single point.
-    pub extent: &'a [DVec3],
     /// Unit front normal.
     pub normal: DVec3,
     /// Input polygon the receiver lies on.
     pub polygon: u32,
 }
 
-/// Scratch buffers reused across pairs.
+/// Scratch buffers reused across pairs, and the blocker candidates of the last
+/// (receiver point, source polygon), which consecutive source elements share.
 #[derive(Default)]
 pub struct Scratch {
-    origins: Vec<DVec3>,
     targets: Vec<DVec3>,
+    candidates: Vec<blockers::Shadows>,
+    candidates_for: Vec<Option<(DVec3, u32)>>,
 }
 
 /// Outcome of one receiver-source estimate.
@@ -192,48 +192,57 @@ pub struct Transfer {
 }
 
 impl TransferContext<'_> {
-    /// Form factor from a receiver to a source element, with visibility.
+    /// Form factor from a receiver to a source element, with visibility:
+    /// `sum_q w_q F(x_q -> j) V(x_q, j)`, `V` the fraction of rays from `x_q` to stratified
+    /// points of `j` that arrive (1 without rays where nothing can block).
     pub fn transfer(&self, receiver: &Receiver, source: &ElementGeometry, rng: &mut Rng, scratch: &mut Scratch) -> Transfer {
         let corners = source.corners();
-        let unoccluded: f64 = receiver
-            .points
-            .iter()
-            .map(|&(x, w)| w * kernel::point_to_polygon(x, receiver.normal, corners, source.normal))
-            .sum();
-        if unoccluded <= 0.0 {
-            return Transfer::default();
+        let per_point = self.shadow_rays.div_ceil(receiver.points.len());
+        let mut out = Transfer::default();
+        if scratch.candidates.len() < receiver.points.len() {
+            scratch.candidates.resize(receiver.points.len(), blockers::Shadows::default());
+            scratch.candidates_for.resize(receiver.points.len(), None);
         }
-        if self.shadow_rays == 0
-            || !self.blockers.any_may_block(receiver.polygon, receiver.extent, receiver.normal, source.polygon, corners, source.normal)
-        {
-            return Transfer {
-                factor: unoccluded,
-                rays: 0,
-                blocked: 0,
-            };
-        }
-        let n = self.shadow_rays;
-        if receiver.extent.len() >= 3 {
-            sample::stratified_points(receiver.extent, n, rng, &mut scratch.origins);
-        } else {
-            scratch.origins.clear();
-            scratch.origins.resize(n, receiver.extent[0]);
-        }
-        sample::stratified_points(corners, n, rng, &mut scratch.targets);
-        let mut blocked = 0u32;
-        for (o, t) in scratch.origins.iter().zip(&scratch.targets) {
-            let from = *o + receiver.normal * self.offset;
-            let to = *t + source.normal * self.offset;
-            // Rays that start behind the source (possible near shared edges) see nothing.
-            if (from - *t).dot(source.normal) <= 0.0 || self.visibility.occluded(from.as_vec3(), to.as_vec3()) {
-                blocked += 1;
+        for (q, &(x, w)) in receiver.points.iter().enumerate() {
+            let f = kernel::point_to_polygon(x, receiver.normal, corners, source.normal);
+            if f <= 0.0 {
+                continue;
             }
+            if scratch.candidates_for[q] != Some((x, source.polygon)) {
+                self.blockers.toward_polygon(receiver.polygon, x, receiver.normal, source.polygon, &mut scratch.candidates[q]);
+                scratch.candidates_for[q] = Some((x, source.polygon));
+            }
+            if per_point == 0
+                || !self.blockers.any_may_block(&scratch.candidates[q], corners)
+            {
+                out.factor += w * f;
+                continue;
+            }
+            sample::stratified_points(corners, per_point, rng, &mut scratch.targets);
+            let from = x + receiver.normal * self.offset;
+            // Only targets above the receiver's horizon count: the kernel has already clipped
+            // the rest away, and rays to it would pass through the receiver's own surface.
+            let (mut cast, mut blocked) = (0u32, 0u32);
+            for t in &scratch.targets {
+                if (*t - x).dot(receiver.normal) <= 0.0 {
+                    continue;
+                }
+                cast += 1;
+                let to = *t + source.normal * self.offset;
+                if self.visibility.occluded(from.as_vec3(), to.as_vec3()) {
+                    blocked += 1;
+                }
+            }
+            if cast > 0 {
+                out.factor += w * f * (cast - blocked) as f64 / cast as f64;
+            } else {
+                // Every jittered target fell below the horizon: a sliver; leave it unoccluded.
+                out.factor += w * f;
+            }
+            out.rays += cast;
+            out.blocked += blocked;
         }
-        Transfer {
-            factor: unoccluded * (n as u32 - blocked) as f64 / n as f64,
-            rays: n as u32,
-            blocked,
-        }
+        out
     }
 }
 
@@ -261,7 +270,6 @@ pub fn compute(
             sample::receiver_points(g.corners(), settings.receiver_points, &mut points);
             let receiver = Receiver {
                 points: &points,
-                extent: g.corners(),
                 normal: g.normal,
                 polygon: g.polygon,
             };

@@ -185,7 +185,6 @@ pub fn gather(
             let points = [(x, 1.0)];
             let receiver = Receiver {
                 points: &points,
-                extent: &[x],
                 normal,
                 polygon: polygon[v],
             };

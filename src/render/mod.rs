@@ -8,10 +8,11 @@
 //! ```
 //!
 //! The software rasterizer ([`raster`]) draws each triangle with a z-buffer, near-plane (and
-//! guard-band) clipping, a top-left fill rule and `n x n` supersampling with a box filter; the
-//! pixel value is the mean radiance over the pixel's area, as a camera measures it. Vertex
-//! radiance is interpolated perspective-correctly (Gouraud): with screen-space barycentrics
-//! `l_i` of a sample and clip-space `w_i` (depth along the view direction) of the vertices,
+//! guard-band) clipping, a top-left fill rule and `n x n` stratified supersampling with a box
+//! filter; the pixel value is the mean radiance over the pixel's area, as a camera measures
+//! it. Vertex radiance is interpolated perspective-correctly (Gouraud): with screen-space
+//! barycentrics `l_i` of a sample and clip-space `w_i` (depth along the view direction) of
+//! the vertices,
 //!
 //! ```text
 //! L = (sum_i l_i L_i / w_i) / (sum_i l_i / w_i)
@@ -52,7 +53,8 @@ pub const MAX_PIXELS: u64 = 1 << 28;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RenderSettings {
-    /// Anti-aliasing: `n` gives `n x n` regularly spaced samples per pixel, averaged with a box
+    /// Anti-aliasing: `n` gives `n x n` samples per pixel, one per cell of an `n x n` grid
+    /// (sheared so that all x and all y offsets differ, see [`raster`]), averaged with a box
     /// filter. 1 ..= 16; default 3.
     pub samples_per_pixel_side: u32,
     /// Exposure for tone-mapped (PNG) output: a linear factor applied to radiance in

@@ -5,8 +5,8 @@
 //! 1. Transform every vertex to clip space `(x_c, y_c, w)` once, so triangles sharing a vertex
 //!    see bit-identical coordinates.
 //! 2. Clip each triangle (Sutherland-Hodgman) against the near plane `w >= near` and a guard
-//!    band `|x_c|, |y_c| <= 2 w`. The guard band keeps screen coordinates within ±1.5 image
-//!    sizes, so they fit fixed point however close a triangle comes to the eye. A new vertex
+//!    band `|x_c|, |y_c| <= 2 w`. The guard band keeps screen coordinates within half an image
+//!    size outside the view, so they fit fixed point however close a triangle comes to the eye. A new vertex
 //!    is always interpolated from the inside end of the edge to the outside end, so two
 //!    triangles sharing a clipped edge get the same vertex.
 //! 3. Snap vertices to a fixed-point grid of about 1/256 pixel and evaluate edge functions in
@@ -202,7 +202,7 @@ impl Frame {
             near,
             n: i64::from(n),
             per_pixel,
-            fixed: 2 * (128 + per_pixel - 1) / per_pixel,
+            fixed: 2 * (128 + per_pixel - 1).div_euclid(per_pixel),
             width: i64::from(width),
             height: i64::from(height),
         }

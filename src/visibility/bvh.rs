@@ -22,7 +22,7 @@
 //!   Trumbore computes each triangle's barycentrics from its own edge vectors, and those
 //!   roundings need not agree). Both sides count as hits.
 
-use glam::{Vec3, Vec4};
+use glam::{Vec3, Vec3A, Vec4};
 
 /// Bins per axis in the SAH build.
 const BINS: usize = 16;
@@ -87,17 +87,17 @@ struct BinaryNode {
     count: u32,
 }
 
-/// An axis-aligned box.
+/// An axis-aligned box; SIMD vectors, because the build spends its time growing these.
 #[derive(Clone, Copy, Debug)]
 struct Aabb {
-    min: Vec3,
-    max: Vec3,
+    min: Vec3A,
+    max: Vec3A,
 }
 
 impl Aabb {
     const EMPTY: Aabb = Aabb {
-        min: Vec3::splat(f32::INFINITY),
-        max: Vec3::splat(f32::NEG_INFINITY),
+        min: Vec3A::splat(f32::INFINITY),
+        max: Vec3A::splat(f32::NEG_INFINITY),
     };
 
     fn grow(&mut self, other: &Aabb) {
@@ -105,18 +105,18 @@ impl Aabb {
         self.max = self.max.max(other.max);
     }
 
-    fn grow_point(&mut self, point: Vec3) {
+    fn grow_point(&mut self, point: Vec3A) {
         self.min = self.min.min(point);
         self.max = self.max.max(point);
     }
 
     /// Half the surface area (the SAH only compares ratios); 0 for an empty box.
     fn half_area(&self) -> f32 {
-        let extent = (self.max - self.min).max(Vec3::ZERO);
+        let extent = (self.max - self.min).max(Vec3A::ZERO);
         extent.x * extent.y + extent.y * extent.z + extent.z * extent.x
     }
 
-    fn centre(&self) -> Vec3 {
+    fn centre(&self) -> Vec3A {
         (self.min + self.max) * 0.5
     }
 }
@@ -166,7 +166,7 @@ impl Bvh {
                 let mut bounds = Aabb::EMPTY;
                 triangle
                     .iter()
-                    .for_each(|&vertex| bounds.grow_point(vertex));
+                    .for_each(|&vertex| bounds.grow_point(vertex.into()));
                 bounds
             })
             .collect();
@@ -563,7 +563,7 @@ fn partition(run: &mut [Reference], centre_bounds: &Aabb, split: &Split) -> usiz
 
 #[cfg(test)]
 mod tests {
-    use super::super::{random_triangle_soup, Pcg32};
+    use super::super::{random_triangle_soup, room, surface_segment, Pcg32};
     use super::*;
 
     impl Bvh {
@@ -714,6 +714,21 @@ mod tests {
                     "through ({x}, {y})"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn bvh_agrees_with_brute_force_in_a_room() {
+        let triangles = room(8000);
+        let bvh = Bvh::new(&triangles);
+        let mut rng = Pcg32::new(23);
+        for _ in 0..20_000 {
+            let (from, to) = surface_segment(&mut rng, &triangles);
+            assert_eq!(
+                bvh.occluded(from, to - from),
+                bvh.occluded_brute_force(from, to - from),
+                "{from} -> {to}"
+            );
         }
     }
 

@@ -4,10 +4,14 @@
 //! - **Both sides occlude**: Embree culls back faces only when the library itself is built
 //!   with `EMBREE_BACKFACE_CULLING`, which Debian's (and Intel's release) builds are not; the
 //!   constructor checks the device property and the tests cast from both sides.
-//! - **Watertight**: the scene is built with `RTC_SCENE_FLAG_ROBUST`, which selects Embree's
-//!   watertight triangle test and robust traversal, so a ray through a shared edge or vertex
-//!   is not lost between the two triangles. (The input is a soup: every triangle has its own
-//!   three vertices, bit-identical where the caller's are, which is all watertightness needs.)
+//! - **Watertight**: the scene is built with `RTC_SCENE_FLAG_ROBUST` (robust traversal, no
+//!   accuracy-reducing shortcuts), Embree's documented cure for rays slipping through the
+//!   edges between neighbouring triangles. Without it a test ray through the centre vertex of
+//!   a triangle fan got through; with it none did. It costs about 20% of the throughput. (The
+//!   input is a soup, three vertices per triangle, bit-identical where the caller's are.)
+//! - **Packets**: `occluded4` was no faster than single rays for these incoherent segments,
+//!   and `occluded8` crashed in a trial (the crate's `ValidMaskN<8>` is only 16-byte aligned,
+//!   Embree wants 32), so queries go one ray at a time.
 //! - **Threads**: a committed `Scene` is `Send + Sync` and Embree allows concurrent queries on
 //!   it; each query brings its own intersect context on the stack, so nothing is shared
 //!   between calls and no lock is taken.
@@ -51,12 +55,9 @@ impl EmbreeScene {
         let mut scene = device
             .create_scene()
             .map_err(|code| embree_error("create a scene", code))?;
-        if std::env::var_os("XNOROBUST").is_none() {
-            scene.set_flags(SceneFlags::ROBUST);
-        }
-        if std::env::var_os("XHIGH").is_some() {
-            scene.set_build_quality(embree3::BuildQuality::HIGH);
-        }
+        // Watertight test and robust traversal: without it a ray through a vertex shared
+        // by a fan of triangles slipped through in the tests; it costs about 20% throughput.
+        scene.set_flags(SceneFlags::ROBUST);
         // Embree rejects zero-sized buffers, so an empty scene just has no geometry.
         if !triangles.is_empty() {
             let count = triangles.len();

@@ -39,9 +39,10 @@
 //! # Backends
 //!
 //! [`Backend::Embree`] is Intel Embree 3 through the `embree3` crate (the default `embree`
-//! feature; Debian: `libembree-dev`), about 10x faster than the pure-Rust fallback
-//! [`Backend::Bvh`], a binned-SAH bounding volume hierarchy with the watertight ray/triangle
-//! test of Woop, Benthin and Wald, "Watertight Ray/Triangle Intersection", JCGT 2(1), 2013.
+//! feature; Debian: `libembree-dev`), about twice as fast as the pure-Rust fallback
+//! [`Backend::Bvh`], a binned-SAH 4-wide bounding volume hierarchy with the watertight
+//! ray/triangle test of Woop, Benthin and Wald, "Watertight Ray/Triangle Intersection",
+//! JCGT 2(1), 2013. (Single thread, 100,000 triangles: see [`benchmark`] for the measurement.)
 //! [`Backend::Auto`] picks Embree when it is compiled in. [`Visibility::name`] says which one
 //! ran, for reports.
 //!
@@ -51,7 +52,7 @@
 //! threads): each call casts exactly one ray per segment, so callers count the segments they
 //! pass, per thread, and sum.
 
-pub mod bvh;
+mod bvh;
 #[cfg(feature = "embree")]
 mod embree;
 
@@ -72,7 +73,7 @@ pub enum Backend {
     Auto,
     /// Intel Embree 3 (`rtcOccluded1`); needs the `embree` feature and `libembree3`.
     Embree,
-    /// The crate's own binned-SAH BVH: always available, about 10x slower than Embree.
+    /// The crate's own binned-SAH BVH: always available, about half Embree's speed.
     Bvh,
 }
 
@@ -273,9 +274,8 @@ impl Visibility {
     /// Only the first `min(segments.len(), out.len())` entries are processed; pass slices of
     /// equal length. One ray is cast per processed segment.
     pub fn occluded_many(&self, segments: &[(Vec3, Vec3)], out: &mut [bool]) {
-        debug_assert_eq!(segments.len(), out.len(), "one output per segment");
-        // A plain loop: single-ray queries measured faster than Embree's 4/8/16-wide packets
-        // for these incoherent rays (see `benchmark`), and the BVH traverses one ray at a time.
+        // A plain loop: Embree's 4-wide packets measured no faster than single rays for these
+        // incoherent segments (see `embree.rs`), and the BVH traverses one ray at a time.
         for (&(from, to), occluded) in segments.iter().zip(out.iter_mut()) {
             *occluded = self.occluded(from, to);
         }
@@ -312,16 +312,18 @@ fn validate(triangles: &[[Vec3; 3]]) -> Result<(), VisibilityError> {
     }
 }
 
-/// Settings of [`benchmark`]: a random triangle soup and random segments in the unit cube.
+/// Settings of [`benchmark`]: a seeded scene in the unit cube and random segments.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BenchmarkSettings {
-    /// Number of triangles. Default 100,000.
+    /// The scene. Default [`BenchmarkScene::Soup`].
+    pub scene: BenchmarkScene,
+    /// Number of triangles (the room rounds it to whole grids). Default 100,000.
     pub triangles: usize,
     /// Number of segments cast per timed pass. Default 1,000,000.
     pub segments: usize,
-    /// Side of the cube each triangle's vertices are drawn from, around a centre uniform in
-    /// the unit cube, metres. Default 0.012 (about half of the volume segments are occluded
+    /// Soup only: side of the cube each triangle's vertices are drawn from, around a centre
+    /// uniform in the unit cube, metres. Default 0.012 (about half of the volume segments are occluded
     /// at 100,000 triangles).
     pub triangle_size: f32,
     /// Where the segments end. Default [`SegmentEnds::Volume`].
@@ -335,6 +337,7 @@ pub struct BenchmarkSettings {
 impl Default for BenchmarkSettings {
     fn default() -> Self {
         BenchmarkSettings {
+            scene: BenchmarkScene::Soup,
             triangles: 100_000,
             segments: 1_000_000,
             triangle_size: 0.012,
@@ -343,6 +346,18 @@ impl Default for BenchmarkSettings {
             seed: 1,
         }
     }
+}
+
+/// The scene [`benchmark`] casts in.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BenchmarkScene {
+    /// Random triangles filling the unit cube: every segment crosses many boxes.
+    #[default]
+    Soup,
+    /// A closed unit room with two tilted blocks, like the Cornell box, every face cut into a
+    /// fine grid: segments cross empty space, as form-factor rays mostly do.
+    Room,
 }
 
 /// Where [`benchmark`]'s random segments start and end.
@@ -364,6 +379,10 @@ pub struct BenchmarkReport {
     pub backend: Backend,
     /// Its [`Visibility::name`].
     pub name: &'static str,
+    /// The scene.
+    pub scene: BenchmarkScene,
+    /// Where the segments ended.
+    pub ends: SegmentEnds,
     /// Triangles in the scene.
     pub triangles: usize,
     /// Segments cast per pass.
@@ -385,7 +404,12 @@ pub struct BenchmarkReport {
 /// its own worker threads.
 pub fn benchmark(settings: &BenchmarkSettings) -> Result<Vec<BenchmarkReport>, VisibilityError> {
     let mut rng = Pcg32::new(settings.seed);
-    let triangles = random_triangle_soup(&mut rng, settings.triangles, settings.triangle_size);
+    let triangles = match settings.scene {
+        BenchmarkScene::Soup => {
+            random_triangle_soup(&mut rng, settings.triangles, settings.triangle_size)
+        }
+        BenchmarkScene::Room => room(settings.triangles),
+    };
     let segments: Vec<(Vec3, Vec3)> = (0..settings.segments)
         .map(|_| match settings.ends {
             SegmentEnds::Volume => (rng.next_vec3(), rng.next_vec3()),
@@ -416,6 +440,8 @@ pub fn benchmark(settings: &BenchmarkSettings) -> Result<Vec<BenchmarkReport>, V
         let report = BenchmarkReport {
             backend,
             name,
+            scene: settings.scene,
+            ends: settings.ends,
             triangles: triangles.len(),
             segments: segments.len(),
             build_seconds,
@@ -438,6 +464,51 @@ fn random_triangle_soup(rng: &mut Pcg32, count: usize, size: f32) -> Vec<[Vec3; 
             [(); 3].map(|_| centre + (rng.next_vec3() - Vec3::splat(0.5)) * size)
         })
         .collect()
+}
+
+/// A unit room (six walls) with two blocks rotated about the vertical, all faces cut into
+/// grids of `2 k^2` triangles, `k` chosen so the total is about `count`.
+fn room(count: usize) -> Vec<[Vec3; 3]> {
+    // Unit-square faces as (corner, edge u, edge v).
+    let mut faces: Vec<(Vec3, Vec3, Vec3)> = vec![
+        (Vec3::ZERO, Vec3::X, Vec3::Z), // floor
+        (Vec3::Y, Vec3::Z, Vec3::X),    // ceiling
+        (Vec3::Z, Vec3::X, Vec3::Y),    // back
+        (Vec3::ZERO, Vec3::Y, Vec3::X), // front
+        (Vec3::ZERO, Vec3::Z, Vec3::Y), // left
+        (Vec3::X, Vec3::Y, Vec3::Z),    // right
+    ];
+    // Blocks: centre (x, z), half extents, height, rotation about +y.
+    for (cx, cz, half, height, angle) in [
+        (0.35f32, 0.65f32, 0.15f32, 0.6f32, 0.3f32),
+        (0.68, 0.3, 0.15, 0.3, -0.29),
+    ] {
+        let (sin, cos) = angle.sin_cos();
+        let u = Vec3::new(cos, 0.0, sin) * (2.0 * half);
+        let w = Vec3::new(-sin, 0.0, cos) * (2.0 * half);
+        let up = Vec3::Y * height;
+        let base = Vec3::new(cx, 0.0, cz) - (u + w) * 0.5;
+        faces.extend([
+            (base + up, w, u), // top
+            (base, up, u),     // four sides
+            (base + u, up, w),
+            (base + u + w, up, -u),
+            (base + w, up, -w),
+        ]);
+    }
+    let k = ((count as f64 / (2.0 * faces.len() as f64)).sqrt().round() as usize).max(1);
+    let step = 1.0 / k as f32;
+    let mut triangles = Vec::with_capacity(2 * k * k * faces.len());
+    for (corner, u, v) in faces {
+        for i in 0..k {
+            for j in 0..k {
+                let p = |a: usize, b: usize| corner + u * (a as f32 * step) + v * (b as f32 * step);
+                triangles.push([p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
+                triangles.push([p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
+            }
+        }
+    }
+    triangles
 }
 
 /// A segment between uniform points on two random triangles of `triangles`, each end moved
@@ -766,6 +837,25 @@ mod tests {
 
     #[cfg(feature = "embree")]
     #[test]
+    fn embree_and_bvh_agree_in_a_room() {
+        // Gridded walls and tilted blocks (shared edges everywhere) with segments between
+        // offset surface points, the way form factors cast them.
+        let triangles = room(8000);
+        let embree = Visibility::new(&triangles, Backend::Embree).expect("embree");
+        let bvh = Visibility::new(&triangles, Backend::Bvh).expect("bvh");
+        let mut rng = Pcg32::new(17);
+        let mut occluded = 0;
+        for _ in 0..50_000 {
+            let (from, to) = surface_segment(&mut rng, &triangles);
+            let answer = bvh.occluded(from, to);
+            assert_eq!(answer, embree.occluded(from, to), "{from} -> {to}");
+            occluded += usize::from(answer);
+        }
+        assert!((5_000..45_000).contains(&occluded), "{occluded}");
+    }
+
+    #[cfg(feature = "embree")]
+    #[test]
     fn embree_and_bvh_agree_on_random_scenes() {
         let mut disagreements = 0;
         let mut occluded = 0;
@@ -798,15 +888,21 @@ mod tests {
     #[test]
     #[ignore = "benchmark: cargo test --release --lib visibility_benchmark -- --ignored --nocapture"]
     fn visibility_benchmark() {
-        for ends in [SegmentEnds::Volume, SegmentEnds::Surface] {
+        let cases = [
+            (BenchmarkScene::Soup, SegmentEnds::Volume),
+            (BenchmarkScene::Soup, SegmentEnds::Surface),
+            (BenchmarkScene::Room, SegmentEnds::Surface),
+        ];
+        for (scene, ends) in cases {
             let settings = BenchmarkSettings {
+                scene,
                 ends,
                 ..BenchmarkSettings::default()
             };
             for report in benchmark(&settings).expect("benchmark") {
                 println!(
-                    "{:<16} {} triangles, {ends:?} ends: build {:.1} ms, {:.2} Mrays/s \
-                     (1 thread), {:.1}% occluded",
+                    "{:<16} {scene:?} of {} triangles, {ends:?} ends: build {:.1} ms, \
+                     {:.2} Mrays/s (1 thread), {:.1}% occluded",
                     report.name,
                     report.triangles,
                     report.build_seconds * 1e3,
