@@ -18,15 +18,26 @@ use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
-    let probes_path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/cornell_box/probes.json");
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let probes_path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/cornell_box/probes.json"
+    );
     let probes = evaluate::load_probes(std::path::Path::new(probes_path))?;
     let json = args.iter().any(|a| a == "--json");
 
     let mut configs: Vec<(String, Settings)> = Vec::new();
     if let Some(presets) = value("--preset") {
         for p in presets.split(',') {
-            configs.push((p.to_string(), Settings::preset(p.parse().map_err(anyhow::Error::msg)?)));
+            configs.push((
+                p.to_string(),
+                Settings::preset(p.parse().map_err(anyhow::Error::msg)?),
+            ));
         }
     } else {
         let counts = value("--elements").unwrap_or_else(|| "1000,4000,16000".into());
@@ -78,10 +89,13 @@ fn main() -> anyhow::Result<()> {
         let rays = (r.form_factors.rays + r.reconstruct.rays) as f64;
         let ray_time = r.seconds.form_factors + r.seconds.reconstruct;
         if json {
-            println!("{}", serde_json::to_string(&serde_json::json!({
-                "config": name, "report": r, "render_s": render_s, "total_s": total,
-                "probe_rel_rms": score.overall.rel_rms, "unmatched": score.unmatched,
-            }))?);
+            println!(
+                "{}",
+                serde_json::to_string(&serde_json::json!({
+                    "config": name, "report": r, "render_s": render_s, "total_s": total,
+                    "probe_rel_rms": score.overall.rel_rms, "unmatched": score.unmatched,
+                }))?
+            );
         }
         println!(
             "{name:>16}: {:>6} el, {:>9} pairs, {:>7.2} Mrays, ff {:>6.2} s, {:>5.2} Mrays/s, solve {:>5.2} s ({} it), gather {:>5.2} s, render {:>4.2} s, total {:>6.2} s, peak {:>6.0} MiB, probes {:.4} (max {:.3}, bias {:+.4}, unmatched {})",
@@ -103,7 +117,10 @@ fn main() -> anyhow::Result<()> {
         );
         if args.iter().any(|a| a == "--surfaces") {
             for (s, st) in &score.per_surface {
-                println!("    {s:>20}: n {:>3} rel_rms {:.4} max {:.4} bias {:+.4}", st.n, st.rel_rms, st.max_rel, st.bias);
+                println!(
+                    "    {s:>20}: n {:>3} rel_rms {:.4} max {:.4} bias {:+.4}",
+                    st.n, st.rel_rms, st.max_rel, st.bias
+                );
             }
         }
     }

@@ -95,6 +95,9 @@ impl Default for Matching {
     }
 }
 
+/// A matched probe: the probe, its relative error and the interpolated value.
+type Matched<'a> = (&'a Probe, f64, [f64; 3]);
+
 /// Scores a lit mesh against probes.
 pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
     let tris: Vec<([DVec3; 3], DVec3, [u32; 3])> = mesh
@@ -106,7 +109,7 @@ pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
             (n.length() > 1e-14).then(|| (p, n.normalize(), *t))
         })
         .collect();
-    let mut matched: Vec<(&Probe, f64, [f64; 3])> = Vec::new();
+    let mut matched: Vec<Matched> = Vec::new();
     let mut unmatched = 0;
     for probe in probes {
         let p = DVec3::from(probe.position);
@@ -136,7 +139,7 @@ pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
             None => unmatched += 1,
         }
     }
-    let stats = |rows: &[&(&Probe, f64, [f64; 3])]| -> Stats {
+    let stats = |rows: &[&Matched]| -> Stats {
         if rows.is_empty() {
             return Stats::default();
         }
@@ -150,14 +153,20 @@ pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
             bias: (sum_got - sum_ref) / sum_ref,
         }
     };
-    let mut per_surface: BTreeMap<String, Vec<&(&Probe, f64, [f64; 3])>> = BTreeMap::new();
+    let mut per_surface: BTreeMap<String, Vec<&Matched>> = BTreeMap::new();
     for row in &matched {
-        per_surface.entry(row.0.surface.clone()).or_default().push(row);
+        per_surface
+            .entry(row.0.surface.clone())
+            .or_default()
+            .push(row);
     }
     let overall: Vec<_> = matched.iter().filter(|r| !r.0.is_emitter()).collect();
     Score {
         overall: stats(&overall),
-        per_surface: per_surface.into_iter().map(|(k, v)| (k, stats(&v))).collect(),
+        per_surface: per_surface
+            .into_iter()
+            .map(|(k, v)| (k, stats(&v)))
+            .collect(),
         unmatched,
     }
 }
@@ -246,7 +255,11 @@ pub fn run_checks(mesh: &LitMesh, checks: &[Check]) -> Vec<CheckResult> {
         })
         .collect();
     let value = |idx: &[u32; 3], bary: [f64; 3]| -> [f64; 3] {
-        std::array::from_fn(|c| (0..3).map(|k| bary[k] * mesh.radiosity[idx[k] as usize][c] as f64).sum())
+        std::array::from_fn(|c| {
+            (0..3)
+                .map(|k| bary[k] * mesh.radiosity[idx[k] as usize][c] as f64)
+                .sum()
+        })
     };
     let selected = |sel: &Selection| -> Vec<usize> {
         (0..tris.len())
@@ -256,7 +269,9 @@ pub fn run_checks(mesh: &LitMesh, checks: &[Check]) -> Vec<CheckResult> {
                 let in_box = sel.bbox.is_none_or(|[lo, hi]| {
                     centroid.cmpge(DVec3::from(lo)).all() && centroid.cmple(DVec3::from(hi)).all()
                 });
-                let facing = sel.normal.is_none_or(|m| n.dot(DVec3::from(m)) >= NORMAL_DOT);
+                let facing = sel
+                    .normal
+                    .is_none_or(|m| n.dot(DVec3::from(m)) >= NORMAL_DOT);
                 sel.all || (in_box && facing)
             })
             .collect()
@@ -291,7 +306,9 @@ pub fn run_checks(mesh: &LitMesh, checks: &[Check]) -> Vec<CheckResult> {
                             .iter()
                             .flat_map(|&t| tris[t].2)
                             .map(|v| mesh.radiosity[v as usize].map(|x| x as f64))
-                            .max_by(|a, b| rel_err(a, &check.expected).total_cmp(&rel_err(b, &check.expected)))
+                            .max_by(|a, b| {
+                                rel_err(a, &check.expected).total_cmp(&rel_err(b, &check.expected))
+                            })
                     } else {
                         let mut sum = [0.0; 3];
                         let mut area = 0.0;
@@ -303,14 +320,21 @@ pub fn run_checks(mesh: &LitMesh, checks: &[Check]) -> Vec<CheckResult> {
                             }
                             area += a;
                         }
-                        Some(if check.kind == "area_average" { sum.map(|s| s / area) } else { sum })
+                        Some(if check.kind == "area_average" {
+                            sum.map(|s| s / area)
+                        } else {
+                            sum
+                        })
                     }
                 }
                 _ => None,
             };
             let max_rel_err = got.map_or(f64::INFINITY, |g| rel_err(&g, &check.expected));
             let pass = got.is_some_and(|g| {
-                (0..3).all(|c| (g[c] - check.expected[c]).abs() <= (check.rel_tol * check.expected[c].abs()).max(check.abs_tol))
+                (0..3).all(|c| {
+                    (g[c] - check.expected[c]).abs()
+                        <= (check.rel_tol * check.expected[c].abs()).max(check.abs_tol)
+                })
             });
             CheckResult {
                 name: check.name.clone(),
@@ -338,9 +362,15 @@ fn rel_err(got: &[f64; 3], expected: &[f64; 3]) -> f64 {
 
 /// A table of the score for people: per surface, then overall.
 pub fn format_score(score: &Score) -> String {
-    let mut out = format!("{:<22} {:>4} {:>9} {:>9} {:>9}\n", "surface", "n", "rel_rms", "max_rel", "bias");
+    let mut out = format!(
+        "{:<22} {:>4} {:>9} {:>9} {:>9}\n",
+        "surface", "n", "rel_rms", "max_rel", "bias"
+    );
     for (name, s) in &score.per_surface {
-        out += &format!("{name:<22} {:>4} {:>9.4} {:>9.4} {:>+9.4}\n", s.n, s.rel_rms, s.max_rel, s.bias);
+        out += &format!(
+            "{name:<22} {:>4} {:>9.4} {:>9.4} {:>+9.4}\n",
+            s.n, s.rel_rms, s.max_rel, s.bias
+        );
     }
     let o = &score.overall;
     out += &format!(

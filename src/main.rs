@@ -14,7 +14,11 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 
 #[derive(Parser)]
-#[command(name = "radiosity", version, about = "Diffuse global illumination by the radiosity method")]
+#[command(
+    name = "radiosity",
+    version,
+    about = "Diffuse global illumination by the radiosity method"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -164,8 +168,15 @@ impl Common {
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s.split_once('x').ok_or("expected WIDTHxHEIGHT, e.g. 512x512")?;
-    let parse = |v: &str| v.trim().parse::<u32>().ok().filter(|&v| (1..=16384).contains(&v));
+    let (w, h) = s
+        .split_once('x')
+        .ok_or("expected WIDTHxHEIGHT, e.g. 512x512")?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|&v| (1..=16384).contains(&v))
+    };
     match (parse(w), parse(h)) {
         (Some(w), Some(h)) => Ok((w, h)),
         _ => Err("width and height must be integers in 1..=16384".into()),
@@ -175,7 +186,11 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
     let v: Vec<f32> = s
         .split(',')
-        .map(|x| x.trim().parse::<f32>().map_err(|_| format!("'{x}' is not a number")))
+        .map(|x| {
+            x.trim()
+                .parse::<f32>()
+                .map_err(|_| format!("'{x}' is not a number"))
+        })
         .collect::<Result<_, _>>()?;
     match v.as_slice() {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
@@ -185,7 +200,11 @@ fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
 
 fn parse_bytes(s: &str) -> Result<u64, String> {
     let lower = s.trim().to_ascii_lowercase();
-    let (number, unit) = lower.split_at(lower.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(lower.len()));
+    let (number, unit) = lower.split_at(
+        lower
+            .find(|c: char| c.is_ascii_alphabetic())
+            .unwrap_or(lower.len()),
+    );
     let scale: u64 = match unit.trim() {
         "" | "b" => 1,
         "k" | "kb" | "kib" => 1 << 10,
@@ -194,7 +213,10 @@ fn parse_bytes(s: &str) -> Result<u64, String> {
         "t" | "tb" | "tib" => 1 << 40,
         u => return Err(format!("unknown unit '{u}' (use B, KiB, MiB, GiB)")),
     };
-    let n: f64 = number.trim().parse().map_err(|_| format!("'{s}' is not a size"))?;
+    let n: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a size"))?;
     if !(n.is_finite() && n > 0.0) {
         return Err("memory limit must be positive".into());
     }
@@ -208,14 +230,18 @@ struct Bars {
 
 impl Bars {
     fn event(&self, e: Event) {
-        let Ok(mut bars) = self.bars.lock() else { return };
+        let Ok(mut bars) = self.bars.lock() else {
+            return;
+        };
         match e {
             Event::Start(stage, total) => {
                 let bar = ProgressBar::new(total);
                 bar.set_style(
-                    ProgressStyle::with_template("{prefix:>13} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}")
-                        .unwrap_or_else(|_| ProgressStyle::default_bar())
-                        .progress_chars("=> "),
+                    ProgressStyle::with_template(
+                        "{prefix:>13} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}",
+                    )
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> "),
                 );
                 bar.set_prefix(stage.name());
                 bars.insert(stage, bar);
@@ -329,7 +355,11 @@ fn prepare(common: &Common) -> anyhow::Result<(radiosity::scene::Scene, Settings
     Ok((scene, common.settings()))
 }
 
-fn solve_scene(scene: &radiosity::scene::Scene, settings: &Settings, common: &Common) -> anyhow::Result<pipeline::Output> {
+fn solve_scene(
+    scene: &radiosity::scene::Scene,
+    settings: &Settings,
+    common: &Common,
+) -> anyhow::Result<pipeline::Output> {
     let bars = Bars {
         bars: Mutex::new(HashMap::new()),
     };
@@ -353,22 +383,41 @@ fn check_output(output: &Path, input: &str, extensions: &[&str]) -> anyhow::Resu
         bail!(
             "{}: unsupported output type (use {})",
             output.display(),
-            extensions.iter().map(|e| format!(".{e}")).collect::<Vec<_>>().join(", ")
+            extensions
+                .iter()
+                .map(|e| format!(".{e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     let input = Path::new(input);
-    if input.exists() && output.exists() && std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok() {
-        bail!("{}: refusing to overwrite the input scene", output.display());
+    if input.exists()
+        && output.exists()
+        && std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok()
+    {
+        bail!(
+            "{}: refusing to overwrite the input scene",
+            output.display()
+        );
     }
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         if !dir.is_dir() {
-            bail!("{}: directory {} does not exist", output.display(), dir.display());
+            bail!(
+                "{}: directory {} does not exist",
+                output.display(),
+                dir.display()
+            );
         }
     }
     Ok(())
 }
 
-fn finish(common: &Common, report: &pipeline::Report, output: &Path, render_s: Option<f64>) -> anyhow::Result<()> {
+fn finish(
+    common: &Common,
+    report: &pipeline::Report,
+    output: &Path,
+    render_s: Option<f64>,
+) -> anyhow::Result<()> {
     if common.json {
         let value = serde_json::json!({
             "output": output,

@@ -1,13 +1,18 @@
 //! The whole method in one call: scene -> mesh -> form factors -> solve -> reconstruct,
 //! with settings presets, a memory guard before the big allocation, and one report.
 
-use crate::form_factor::{self, blockers::Blockers, ElementGeometry, FormFactorReport, FormFactorSettings, FormFactors, TransferContext};
+use crate::form_factor::{
+    self, blockers::Blockers, ElementGeometry, FormFactorReport, FormFactorSettings, FormFactors,
+    TransferContext,
+};
 use crate::memory::{self, MemoryError};
 use crate::mesh::{self, Mesh, MeshError, MeshReport, Resolution};
 use crate::progress::Progress;
 use crate::reconstruct::{self, ElementSolution, LitMesh, ReconstructReport, ReconstructSettings};
 use crate::scene::Scene;
-use crate::solve::{self, Factorization, Method, Solution, SolveError, SolveReport, SolverSettings, System};
+use crate::solve::{
+    self, Factorization, Method, Solution, SolveError, SolveReport, SolverSettings, System,
+};
 use crate::visibility::{Backend, Visibility, VisibilityError};
 use glam::Vec3;
 use std::time::Instant;
@@ -34,7 +39,9 @@ impl std::str::FromStr for Quality {
             "default" => Ok(Quality::Default),
             "high" => Ok(Quality::High),
             "reference" => Ok(Quality::Reference),
-            _ => Err(format!("unknown quality '{s}' (preview, default, high, reference)")),
+            _ => Err(format!(
+                "unknown quality '{s}' (preview, default, high, reference)"
+            )),
         }
     }
 }
@@ -68,9 +75,9 @@ impl Settings {
     pub fn preset(quality: Quality) -> Self {
         let (elements, rays, method, subdivision) = match quality {
             Quality::Preview => (400, 4, reconstruct::Method::Average, 1),
-            Quality::Default => (1500, 16, reconstruct::Method::Gather, 2),
-            Quality::High => (4000, 32, reconstruct::Method::Gather, 2),
-            Quality::Reference => (10000, 64, reconstruct::Method::Gather, 2),
+            Quality::Default => (2000, 4, reconstruct::Method::Gather, 2),
+            Quality::High => (4000, 8, reconstruct::Method::Gather, 3),
+            Quality::Reference => (8000, 16, reconstruct::Method::Gather, 3),
         };
         Settings {
             resolution: Resolution::ElementCount(elements),
@@ -163,7 +170,11 @@ pub struct Output {
 
 /// Bytes a dense solve of `n` elements needs with these settings.
 pub fn estimate_bytes(n: usize, method: Method) -> u64 {
-    let direct = if method == Method::Direct { Factorization::bytes_for(n, 3) } else { 0 };
+    let direct = if method == Method::Direct {
+        Factorization::bytes_for(n, 3)
+    } else {
+        0
+    };
     FormFactors::bytes_for(n) + direct
 }
 
@@ -193,7 +204,10 @@ pub fn scene_triangles(scene: &Scene) -> Vec<[Vec3; 3]> {
     scene
         .polygons
         .iter()
-        .flat_map(|p| (1..p.vertices.len() - 1).map(move |k| [p.vertices[0], p.vertices[k], p.vertices[k + 1]]))
+        .flat_map(|p| {
+            (1..p.vertices.len() - 1)
+                .map(move |k| [p.vertices[0], p.vertices[k], p.vertices[k + 1]])
+        })
         .collect()
 }
 
@@ -226,7 +240,8 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
         shadow_rays: settings.form_factors.shadow_rays,
         offset,
     };
-    let (form_factors, ff_report) = form_factor::compute(&mesh, &geometry, &context, &settings.form_factors, progress);
+    let (form_factors, ff_report) =
+        form_factor::compute(&mesh, &geometry, &context, &settings.form_factors, progress);
     seconds.form_factors = ff_report.seconds;
 
     // Solve.
@@ -262,7 +277,14 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
                 geometry: &geometry,
                 radiosity: &solution.radiosity,
             };
-            reconstruct::gather(scene, &display, &source, &context, settings.form_factors.seed, progress)
+            reconstruct::gather(
+                scene,
+                &display,
+                &source,
+                &context,
+                settings.form_factors.seed,
+                progress,
+            )
         }
     };
     seconds.reconstruct = reconstruct_report.seconds;

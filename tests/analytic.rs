@@ -21,20 +21,30 @@ const CASES: [&str; 4] = [
 ];
 
 fn settings(element_size: f64) -> Settings {
-    let mut s = Settings::default();
-    s.resolution = Resolution::ElementSize(element_size);
+    let mut s = Settings {
+        resolution: Resolution::ElementSize(element_size),
+        ..Settings::default()
+    };
     s.solver.tolerance = 1e-9;
     s
 }
 
 /// Area-weighted factor from the elements on polygons with material `from` to those with
 /// material `to`: `F_12 = sum_{i in 1} A_i sum_{j in 2} F_ij / A_1`.
-fn plate_factor(scene: &Scene, element_size: f64, receiver_points: usize, from: &str, to: &str) -> f64 {
+fn plate_factor(
+    scene: &Scene,
+    element_size: f64,
+    receiver_points: usize,
+    from: &str,
+    to: &str,
+) -> f64 {
     let mut s = settings(element_size);
     s.form_factors.receiver_points = receiver_points;
     s.reconstruct.method = reconstruct::Method::Average;
     let out = run(scene, &s);
-    let is = |e: &radiosity::mesh::Element, name: &str| scene.materials[e.material as usize].name == name;
+    let is = |e: &radiosity::mesh::Element, name: &str| {
+        scene.materials[e.material as usize].name == name
+    };
     let (mut sum, mut area) = (0.0, 0.0);
     for (i, ei) in out.mesh.elements.iter().enumerate() {
         if !is(ei, from) {
@@ -60,12 +70,20 @@ fn kernel_matches_lambert_on_the_ceiling_light_floor() {
     ];
     let checks = load_checks(&data("case5a_ceiling_light/expected.json")).unwrap();
     let mut tested = 0;
-    for c in checks.iter().filter(|c| c.kind == "probe" && c.name.starts_with("floor")) {
+    for c in checks
+        .iter()
+        .filter(|c| c.kind == "probe" && c.name.starts_with("floor"))
+    {
         let x = DVec3::from(c.point.unwrap());
         // Floor radiosity = irradiance = pi * Le * F (rho = 1, Le = 1).
         let b = std::f64::consts::PI * point_to_polygon(x, DVec3::Z, &light, -DVec3::Z);
         let rel = (b - c.expected[0]).abs() / c.expected[0];
-        assert!(rel < 1e-3, "{}: {b} vs {} ({rel:.2e})", c.name, c.expected[0]);
+        assert!(
+            rel < 1e-3,
+            "{}: {b} vs {} ({rel:.2e})",
+            c.name,
+            c.expected[0]
+        );
         tested += 1;
     }
     assert_eq!(tested, 11);
@@ -164,7 +182,11 @@ fn every_check_of_every_case_passes() {
         let results = run_checks(&out.lit, &checks);
         assert_eq!(results.len(), checks.len());
         for r in &results {
-            assert!(r.pass, "{case}: {} got {:?} expected {:?} (rel err {:.2e})", r.name, r.got, r.expected, r.max_rel_err);
+            assert!(
+                r.pass,
+                "{case}: {} got {:?} expected {:?} (rel err {:.2e})",
+                r.name, r.got, r.expected, r.max_rel_err
+            );
         }
     }
 }

@@ -40,19 +40,33 @@ impl Run {
         let out = self.radiosity(args);
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?} succeeded");
-        assert!(stderr.contains("error:") && stderr.contains(message), "{args:?}: stderr was\n{stderr}");
+        assert!(
+            stderr.contains("error:") && stderr.contains(message),
+            "{args:?}: stderr was\n{stderr}"
+        );
         assert!(!stderr.contains("panicked"), "{args:?} panicked:\n{stderr}");
         assert!(!self.path(output).exists(), "{args:?} left {output}");
         // No temporary files either.
-        let left: Vec<_> = std::fs::read_dir(self.dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
-        assert!(left.iter().all(|n| !n.to_string_lossy().contains(".tmp")), "{left:?}");
+        let left: Vec<_> = std::fs::read_dir(self.dir.path())
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name())
+            .collect();
+        assert!(
+            left.iter().all(|n| !n.to_string_lossy().contains(".tmp")),
+            "{left:?}"
+        );
     }
 }
 
 const QUICK: [&str; 4] = ["--quality", "preview", "--elements", "150"];
 
 fn args<'a>(head: &[&'a str], tail: &[&'a str]) -> Vec<&'a str> {
-    head.iter().chain(QUICK.iter()).chain(tail).copied().collect()
+    head.iter()
+        .chain(QUICK.iter())
+        .chain(tail)
+        .copied()
+        .collect()
 }
 
 fn cube(reflectance: &str) -> String {
@@ -75,7 +89,11 @@ fn render_writes_png_exr_and_pfm() {
     let run = Run::new();
     for name in ["out.png", "out.exr", "out.pfm"] {
         let out = run.radiosity(&args(&["render", "-o", name, "--size", "64x48"], &["-q"]));
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let png = image::open(run.path("out.png")).unwrap();
     assert_eq!((png.width(), png.height()), (64, 48));
@@ -96,7 +114,14 @@ fn default_render_needs_no_arguments() {
     assert!(out.status.success(), "{stderr}");
     assert!(run.path("cornell-box.png").exists());
     // The summary names the stages and the backend.
-    for word in ["elements", "rays", "iterations", "residual", "peak", "visibility"] {
+    for word in [
+        "elements",
+        "rays",
+        "iterations",
+        "residual",
+        "peak",
+        "visibility",
+    ] {
         assert!(stderr.contains(word), "summary lacks '{word}':\n{stderr}");
     }
 }
@@ -105,12 +130,19 @@ fn default_render_needs_no_arguments() {
 fn solve_writes_a_ply_with_radiosity_and_json_report() {
     let run = Run::new();
     let out = run.radiosity(&args(&["solve", "-o", "box.ply"], &["--json"]));
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(report["report"]["mesh"]["elements"].as_u64().unwrap() > 100);
     let lit = radiosity::io::ply::read_ply(&run.path("box.ply")).unwrap();
     assert!(!lit.triangles.is_empty());
-    assert!(lit.radiosity.iter().all(|b| b.iter().all(|&x| x >= 0.0 && x.is_finite())));
+    assert!(lit
+        .radiosity
+        .iter()
+        .all(|b| b.iter().all(|&x| x >= 0.0 && x.is_finite())));
     // Evaluate scores it against the reference probes.
     let probes = common::data("cornell_box/probes.json");
     let out = run.radiosity(&["evaluate", probes.to_str().unwrap(), "box.ply"]);
@@ -122,7 +154,18 @@ fn help_documents_options_and_defaults() {
     let run = Run::new();
     let out = run.radiosity(&["render", "--help"]);
     let help = String::from_utf8_lossy(&out.stdout);
-    for option in ["--quality", "--elements", "--element-size", "--solver", "--tolerance", "--size", "--backend", "--memory-limit", "--exposure", "default: 512x512"] {
+    for option in [
+        "--quality",
+        "--elements",
+        "--element-size",
+        "--solver",
+        "--tolerance",
+        "--size",
+        "--backend",
+        "--memory-limit",
+        "--exposure",
+        "default: 512x512",
+    ] {
         assert!(help.contains(option), "help lacks {option}:\n{help}");
     }
 }
@@ -130,29 +173,98 @@ fn help_documents_options_and_defaults() {
 #[test]
 fn bad_inputs_fail_cleanly() {
     let run = Run::new();
-    run.fails(&["render", "missing.obj", "-o", "a.png"], "missing.obj", "a.png");
-    run.fails(&["render", "no-such-scene", "-o", "a.png"], "unknown built-in scene", "a.png");
+    run.fails(
+        &["render", "missing.obj", "-o", "a.png"],
+        "missing.obj",
+        "a.png",
+    );
+    run.fails(
+        &["render", "no-such-scene", "-o", "a.png"],
+        "unknown built-in scene",
+        "a.png",
+    );
     let bad_line = run.write("bad.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 7\n");
-    run.fails(&["solve", bad_line.to_str().unwrap(), "-o", "a.ply"], "bad.obj:4", "a.ply");
+    run.fails(
+        &["solve", bad_line.to_str().unwrap(), "-o", "a.ply"],
+        "bad.obj:4",
+        "a.ply",
+    );
     let garbage = run.write("garbage.obj", "v 1 2\n\u{0}\u{1}binary");
-    run.fails(&["solve", garbage.to_str().unwrap(), "-o", "a.ply"], "garbage.obj:1", "a.ply");
+    run.fails(
+        &["solve", garbage.to_str().unwrap(), "-o", "a.ply"],
+        "garbage.obj:1",
+        "a.ply",
+    );
     let empty = run.write("empty.obj", "# nothing here\n");
-    run.fails(&["solve", empty.to_str().unwrap(), "-o", "a.ply"], "no polygons", "a.ply");
+    run.fails(
+        &["solve", empty.to_str().unwrap(), "-o", "a.ply"],
+        "no polygons",
+        "a.ply",
+    );
     let dark = run.write("dark.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n");
-    run.fails(&["solve", dark.to_str().unwrap(), "-o", "a.ply"], "no material emits", "a.ply");
+    run.fails(
+        &["solve", dark.to_str().unwrap(), "-o", "a.ply"],
+        "no material emits",
+        "a.ply",
+    );
     run.write("hot.mtl", "newmtl m\nKe 1 1 1\nKd 0.5 1.5 0.5\n");
-    let hot = run.write("hot.obj", "mtllib hot.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n");
-    run.fails(&["solve", hot.to_str().unwrap(), "-o", "a.ply"], "hot.mtl:3", "a.ply");
+    let hot = run.write(
+        "hot.obj",
+        "mtllib hot.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n",
+    );
+    run.fails(
+        &["solve", hot.to_str().unwrap(), "-o", "a.ply"],
+        "hot.mtl:3",
+        "a.ply",
+    );
     run.write("nan.mtl", "newmtl m\nKe 1 1 1\nKd 0.5 nan 0.5\n");
-    let nan = run.write("nan.obj", "mtllib nan.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n");
-    run.fails(&["solve", nan.to_str().unwrap(), "-o", "a.ply"], "'m'", "a.ply");
+    let nan = run.write(
+        "nan.obj",
+        "mtllib nan.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 3\n",
+    );
+    run.fails(
+        &["solve", nan.to_str().unwrap(), "-o", "a.ply"],
+        "'m'",
+        "a.ply",
+    );
     let cube = write_cube(&run, "1");
-    run.fails(&["solve", cube.to_str().unwrap(), "--elements", "60", "-o", "a.ply"], "no solution", "a.ply");
-    run.fails(&args(&["render", "-o", "a.png"], &["--max-iterations", "1"]), "did not converge", "a.png");
-    run.fails(&args(&["render", "-o", "a.png"], &["--memory-limit", "1KiB"]), "at most", "a.png");
-    run.fails(&args(&["render", "-o", "a.gif"], &[]), "unsupported output", "a.gif");
-    run.fails(&args(&["render", "-o", "nodir/a.png"], &[]), "does not exist", "nodir/a.png");
-    run.fails(&["render", "-o", "a.png", "--element-size=-1"], "element size", "a.png");
+    run.fails(
+        &[
+            "solve",
+            cube.to_str().unwrap(),
+            "--elements",
+            "60",
+            "-o",
+            "a.ply",
+        ],
+        "no solution",
+        "a.ply",
+    );
+    run.fails(
+        &args(&["render", "-o", "a.png"], &["--max-iterations", "1"]),
+        "did not converge",
+        "a.png",
+    );
+    run.fails(
+        &args(&["render", "-o", "a.png"], &["--memory-limit", "1KiB"]),
+        "at most",
+        "a.png",
+    );
+    run.fails(
+        &args(&["render", "-o", "a.gif"], &[]),
+        "unsupported output",
+        "a.gif",
+    );
+    run.fails(
+        &args(&["render", "-o", "nodir/a.png"], &[]),
+        "does not exist",
+        "nodir/a.png",
+    );
+    run.fails(
+        &["render", "-o", "a.png", "--element-size=-1"],
+        "element size",
+        "a.png",
+    );
 }
 
 #[test]
@@ -160,7 +272,12 @@ fn the_input_is_never_overwritten() {
     let run = Run::new();
     let cube = write_cube(&run, "0.5");
     let before = std::fs::read(&cube).unwrap();
-    let out = run.radiosity(&["solve", cube.to_str().unwrap(), "-o", cube.to_str().unwrap()]);
+    let out = run.radiosity(&[
+        "solve",
+        cube.to_str().unwrap(),
+        "-o",
+        cube.to_str().unwrap(),
+    ]);
     assert!(!out.status.success());
     assert_eq!(std::fs::read(&cube).unwrap(), before);
 }

@@ -48,12 +48,19 @@ fn all_solvers_agree() {
     assert!(direct.report.residual < 1e-12, "{}", direct.report.residual);
     for method in [Method::Jacobi, Method::GaussSeidel, Method::Progressive] {
         let s = solve_with(method);
-        assert!(s.report.residual < 1e-9, "{method}: residual {}", s.report.residual);
+        assert!(
+            s.report.residual < 1e-9,
+            "{method}: residual {}",
+            s.report.residual
+        );
         let d = max_rel_diff(&s.radiosity, &direct.radiosity);
         assert!(d < 1e-5, "{method} differs from direct by {d:.2e}");
     }
     // Gauss-Seidel needs fewer sweeps than Jacobi.
-    assert!(solve_with(Method::GaussSeidel).report.iterations < solve_with(Method::Jacobi).report.iterations);
+    assert!(
+        solve_with(Method::GaussSeidel).report.iterations
+            < solve_with(Method::Jacobi).report.iterations
+    );
 }
 
 #[test]
@@ -63,7 +70,11 @@ fn relighting_reuses_the_factorization() {
     let mut system = System::new(&out.form_factors, &out.mesh, &scene);
     let factorization = Factorization::new(&system);
     // New lighting: the light dimmed and blue, and the back wall glowing red.
-    let back_wall = scene.surfaces.iter().position(|s| s.name == "back_wall").unwrap() as u32;
+    let back_wall = scene
+        .surfaces
+        .iter()
+        .position(|s| s.name == "back_wall")
+        .unwrap() as u32;
     let emission: Vec<[f64; 3]> = out
         .mesh
         .elements
@@ -97,7 +108,10 @@ fn relighting_reuses_the_factorization() {
 fn results_do_not_depend_on_the_thread_count() {
     let scene = cornell_box();
     let solve_in = |threads: usize| -> FormFactors {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| run(&scene, &small(300)).form_factors)
     };
     let (one, three) = (solve_in(1), solve_in(3));
@@ -117,8 +131,14 @@ fn occlusion_only_removes_light_and_energy_balances() {
     let mut removed = 0.0;
     for i in 0..n {
         for j in 0..n {
-            let (f, g) = (occluded.form_factors.get(i, j), unoccluded.form_factors.get(i, j));
-            assert!(f <= g * (1.0 + 1e-6), "pair ({i},{j}): occluded {f} > unoccluded {g}");
+            let (f, g) = (
+                occluded.form_factors.get(i, j),
+                unoccluded.form_factors.get(i, j),
+            );
+            assert!(
+                f <= g * (1.0 + 1e-6),
+                "pair ({i},{j}): occluded {f} > unoccluded {g}"
+            );
             removed += (g - f) as f64;
         }
     }
@@ -137,7 +157,9 @@ fn non_convergence_is_reported() {
     let scene = cornell_box();
     let mut s = small(200);
     s.solver.max_iterations = 2;
-    let err = radiosity::pipeline::run(&scene, &s, &Progress::none()).err().unwrap();
+    let err = radiosity::pipeline::run(&scene, &s, &Progress::none())
+        .err()
+        .unwrap();
     assert!(err.to_string().contains("did not converge"), "{err}");
 }
 
@@ -153,5 +175,9 @@ fn default_preset_export_scores_within_three_percent() {
     let score = evaluate::score(&lit, &probes, Matching::default());
     assert_eq!(score.unmatched, 0);
     assert_eq!(score.overall.n, 370);
-    assert!(score.overall.rel_rms <= 0.03, "probe relative RMS {:.4}", score.overall.rel_rms);
+    assert!(
+        score.overall.rel_rms <= 0.03,
+        "probe relative RMS {:.4}",
+        score.overall.rel_rms
+    );
 }

@@ -43,6 +43,8 @@ pub struct Shadows {
 struct Blocker {
     vertices: Vec<DVec3>,
     normal: DVec3,
+    lo: DVec3,
+    hi: DVec3,
 }
 
 impl Blockers {
@@ -52,9 +54,14 @@ impl Blockers {
         let polygons: Vec<Blocker> = scene
             .polygons
             .iter()
-            .map(|p| Blocker {
-                vertices: p.vertices.iter().map(|v| v.as_dvec3()).collect(),
-                normal: p.normal().as_dvec3(),
+            .map(|p| {
+                let vertices: Vec<DVec3> = p.vertices.iter().map(|v| v.as_dvec3()).collect();
+                Blocker {
+                    normal: p.normal().as_dvec3(),
+                    lo: vertices.iter().fold(DVec3::INFINITY, |m, v| m.min(*v)),
+                    hi: vertices.iter().fold(DVec3::NEG_INFINITY, |m, v| m.max(*v)),
+                    vertices,
+                }
             })
             .collect();
         let n = polygons.len();
@@ -70,7 +77,16 @@ impl Blockers {
                 for j in 0..n {
                     let (pi, pj) = (&b.polygons[i], &b.polygons[j]);
                     for k in 0..n {
-                        if k != i && k != j && !b.hull_separates(k, &pi.vertices, pi.normal, &pj.vertices, pj.normal) {
+                        if k != i
+                            && k != j
+                            && !b.hull_separates(
+                                k,
+                                &pi.vertices,
+                                pi.normal,
+                                &pj.vertices,
+                                pj.normal,
+                            )
+                        {
                             b.lists.push(k as u32);
                         }
                     }
@@ -104,21 +120,40 @@ impl Blockers {
         let v = source.normal.cross(u);
         out.frame = [origin, u, v];
         let height = (origin - x).dot(source.normal);
+        // Every segment lies in the box around x and the source.
+        let (lo, hi) = source
+            .vertices
+            .iter()
+            .fold((x, x), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
         let mut consider = |k: usize| {
+            let b = &self.polygons[k];
+            if b.lo.cmpgt(hi + self.epsilon).any() || b.hi.cmplt(lo - self.epsilon).any() {
+                return;
+            }
             let mut clipped = [DVec3::ZERO; CLIP_CAPACITY];
             let len = self.clip_to_pyramid(k, x, nx, &source.vertices, source.normal, &mut clipped);
             if len == 0 {
                 return;
             }
             // Central projection from x onto the source plane: y = x + (p - x) h / ((p - x) . n).
-            let mut r = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+            let mut r = [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ];
             for p in &clipped[..len] {
                 let along = (*p - x).dot(source.normal);
                 // Points at the apex project anywhere: the whole source may be shadowed.
                 let y = if along.abs() > 1e-12 * height.abs() {
                     x + (*p - x) * (height / along)
                 } else {
-                    r = [f64::NEG_INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY];
+                    r = [
+                        f64::NEG_INFINITY,
+                        f64::NEG_INFINITY,
+                        f64::INFINITY,
+                        f64::INFINITY,
+                    ];
                     break;
                 };
                 let (a, b) = ((y - origin).dot(u), (y - origin).dot(v));
@@ -141,33 +176,49 @@ impl Blockers {
             return false;
         }
         let [origin, u, v] = shadows.frame;
-        let mut r = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let mut r = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
         for p in source {
             let (a, b) = ((*p - origin).dot(u), (*p - origin).dot(v));
             r = [r[0].min(a), r[1].min(b), r[2].max(a), r[3].max(b)];
         }
         let eps = self.epsilon;
-        shadows
-            .rectangles
-            .iter()
-            .any(|s| s[0] <= r[2] + eps && s[2] >= r[0] - eps && s[1] <= r[3] + eps && s[3] >= r[1] - eps)
+        shadows.rectangles.iter().any(|s| {
+            s[0] <= r[2] + eps && s[2] >= r[0] - eps && s[1] <= r[3] + eps && s[3] >= r[1] - eps
+        })
     }
 
     /// All of blocker `k` lies on or behind the plane through `origin` with `normal`.
     fn behind(&self, k: usize, origin: DVec3, normal: DVec3) -> bool {
         let eps = self.epsilon * normal.length();
-        self.polygons[k].vertices.iter().all(|v| (*v - origin).dot(normal) <= eps)
+        self.polygons[k]
+            .vertices
+            .iter()
+            .all(|v| (*v - origin).dot(normal) <= eps)
     }
 
     /// Clips blocker `k` to the pyramid with apex `x` over `source`, in front of both
     /// planes (Sutherland-Hodgman, exact for convex blockers); writes the clipped polygon to
     /// `out` and returns its vertex count (0: the blocker cannot cut any segment from `x`
     /// to `source`).
-    fn clip_to_pyramid(&self, k: usize, x: DVec3, nx: DVec3, source: &[DVec3], ns: DVec3, out: &mut [DVec3; CLIP_CAPACITY]) -> usize {
+    fn clip_to_pyramid(
+        &self,
+        k: usize,
+        x: DVec3,
+        nx: DVec3,
+        source: &[DVec3],
+        ns: DVec3,
+        out: &mut [DVec3; CLIP_CAPACITY],
+    ) -> usize {
         let blocker = &self.polygons[k].vertices;
         if blocker.len() + source.len() + 2 > CLIP_CAPACITY {
             // Too many vertices to clip here: keep it whole (conservative).
-            out[..blocker.len().min(CLIP_CAPACITY)].copy_from_slice(&blocker[..blocker.len().min(CLIP_CAPACITY)]);
+            out[..blocker.len().min(CLIP_CAPACITY)]
+                .copy_from_slice(&blocker[..blocker.len().min(CLIP_CAPACITY)]);
             return blocker.len().min(CLIP_CAPACITY);
         }
         let mut scratch = [DVec3::ZERO; CLIP_CAPACITY];
@@ -176,41 +227,42 @@ impl Blockers {
         let eps = self.epsilon;
         // Keep the side where (v - origin) . normal >= eps |normal|: blockers that only touch
         // the bundle's boundary cannot stop rays to jittered points inside the source.
-        let mut clip = |origin: DVec3, normal: DVec3, poly: &mut [DVec3; CLIP_CAPACITY], len: &mut usize| {
-            let tol = eps * normal.length();
-            let mut d = [0.0f64; CLIP_CAPACITY];
-            let (mut inside, mut outside) = (0, 0);
-            for i in 0..*len {
-                d[i] = (poly[i] - origin).dot(normal) - tol;
-                if d[i] >= 0.0 {
-                    inside += 1;
-                } else {
-                    outside += 1;
+        let mut clip =
+            |origin: DVec3, normal: DVec3, poly: &mut [DVec3; CLIP_CAPACITY], len: &mut usize| {
+                let tol = eps * normal.length();
+                let mut d = [0.0f64; CLIP_CAPACITY];
+                let (mut inside, mut outside) = (0, 0);
+                for i in 0..*len {
+                    d[i] = (poly[i] - origin).dot(normal) - tol;
+                    if d[i] >= 0.0 {
+                        inside += 1;
+                    } else {
+                        outside += 1;
+                    }
                 }
-            }
-            // Wholly inside or outside: no clipping needed (the common cases).
-            if outside == 0 {
-                return;
-            }
-            if inside == 0 {
-                *len = 0;
-                return;
-            }
-            let mut count = 0;
-            for i in 0..*len {
-                let j = (i + 1) % *len;
-                if d[i] >= 0.0 {
-                    scratch[count] = poly[i];
-                    count += 1;
+                // Wholly inside or outside: no clipping needed (the common cases).
+                if outside == 0 {
+                    return;
                 }
-                if (d[i] >= 0.0) != (d[j] >= 0.0) {
-                    scratch[count] = poly[i] + (poly[j] - poly[i]) * (d[i] / (d[i] - d[j]));
-                    count += 1;
+                if inside == 0 {
+                    *len = 0;
+                    return;
                 }
-            }
-            poly[..count].copy_from_slice(&scratch[..count]);
-            *len = count;
-        };
+                let mut count = 0;
+                for i in 0..*len {
+                    let j = (i + 1) % *len;
+                    if d[i] >= 0.0 {
+                        scratch[count] = poly[i];
+                        count += 1;
+                    }
+                    if (d[i] >= 0.0) != (d[j] >= 0.0) {
+                        scratch[count] = poly[i] + (poly[j] - poly[i]) * (d[i] / (d[i] - d[j]));
+                        count += 1;
+                    }
+                }
+                poly[..count].copy_from_slice(&scratch[..count]);
+                *len = count;
+            };
         // In front of the receiver and of the source.
         clip(x, nx, out, &mut len);
         clip(source[0], ns, out, &mut len);
@@ -257,7 +309,12 @@ impl Blockers {
                     } else {
                         return false;
                     };
-                    self.polygons[k].vertices.iter().all(|v| (*v - o).dot(m) / len >= eps)
+                    // Touching the plane counts as outside: it cannot cut a segment between
+                    // interior points.
+                    self.polygons[k]
+                        .vertices
+                        .iter()
+                        .all(|v| (*v - o).dot(m) / len >= -eps)
                 })
             })
         };
@@ -314,18 +371,26 @@ mod tests {
         let scene = cornell_box();
         let b = Blockers::new(&scene);
         let tris = crate::pipeline::scene_triangles(&scene);
-        let vis = crate::visibility::Visibility::new(&tris, crate::visibility::Backend::Auto).unwrap();
+        let vis =
+            crate::visibility::Visibility::new(&tris, crate::visibility::Backend::Auto).unwrap();
         let mut rng = crate::form_factor::sample::Rng::for_pair(3, 0, 0);
         let mut checked = 0;
         for _ in 0..20000 {
             let x = floor_patch(0.01 + 0.53 * rng.next_f64(), 0.01 + 0.54 * rng.next_f64());
             let source = ceiling_patch(0.01 + 0.5 * rng.next_f64(), 0.01 + 0.5 * rng.next_f64());
-            let t = crate::form_factor::sample::map_to_element(&source, rng.next_f64(), rng.next_f64());
-            let blocked = vis.occluded((x + DVec3::Y * 1e-5).as_vec3(), (t - DVec3::Y * 1e-5).as_vec3());
+            let t =
+                crate::form_factor::sample::map_to_element(&source, rng.next_f64(), rng.next_f64());
+            let blocked = vis.occluded(
+                (x + DVec3::Y * 1e-5).as_vec3(),
+                (t - DVec3::Y * 1e-5).as_vec3(),
+            );
             if blocked {
                 let mut shadows = Shadows::default();
                 b.toward_polygon(0, x, DVec3::Y, 1, &mut shadows);
-                assert!(b.any_may_block(&shadows, &source), "missed a blocker at {x} -> {t}");
+                assert!(
+                    b.any_may_block(&shadows, &source),
+                    "missed a blocker at {x} -> {t}"
+                );
                 checked += 1;
             }
         }

@@ -24,7 +24,7 @@ const MAX_CLIPPED: usize = 8;
 ///
 /// Zero when `x` is behind or in the polygon's plane, or the polygon is below x's horizon.
 pub fn point_to_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> f64 {
-    debug_assert!(polygon.len() <= MAX_CLIPPED - 1);
+    debug_assert!(polygon.len() < MAX_CLIPPED);
     // Only the front side emits.
     if (x - polygon[0]).dot(polygon_normal) <= 0.0 {
         return 0.0;
@@ -51,10 +51,14 @@ pub fn point_to_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: D
 }
 
 /// Sutherland-Hodgman clip of a convex polygon to the half-space `n . (y - x) >= 0`.
-fn clip_to_hemisphere(x: DVec3, n: DVec3, polygon: &[DVec3], out: &mut [DVec3; MAX_CLIPPED]) -> usize {
-    let heights: [f64; MAX_CLIPPED] = std::array::from_fn(|k| {
-        polygon.get(k).map_or(0.0, |p| n.dot(*p - x))
-    });
+fn clip_to_hemisphere(
+    x: DVec3,
+    n: DVec3,
+    polygon: &[DVec3],
+    out: &mut [DVec3; MAX_CLIPPED],
+) -> usize {
+    let heights: [f64; MAX_CLIPPED] =
+        std::array::from_fn(|k| polygon.get(k).map_or(0.0, |p| n.dot(*p - x)));
     let len = polygon.len();
     if heights[..len].iter().all(|&h| h >= 0.0) {
         out[..len].copy_from_slice(polygon);
@@ -111,9 +115,15 @@ mod tests {
     fn back_side_and_below_horizon_give_zero() {
         let square = unit_square_at(1.0);
         // Seen from above, the square shows its back.
-        assert_eq!(point_to_polygon(DVec3::new(0.5, 0.5, 2.0), -DVec3::Z, &square, -DVec3::Z), 0.0);
+        assert_eq!(
+            point_to_polygon(DVec3::new(0.5, 0.5, 2.0), -DVec3::Z, &square, -DVec3::Z),
+            0.0
+        );
         // Receiver facing away.
-        assert_eq!(point_to_polygon(DVec3::new(0.5, 0.5, 0.0), -DVec3::Z, &square, -DVec3::Z), 0.0);
+        assert_eq!(
+            point_to_polygon(DVec3::new(0.5, 0.5, 0.0), -DVec3::Z, &square, -DVec3::Z),
+            0.0
+        );
     }
 
     #[test]

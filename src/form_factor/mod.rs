@@ -195,12 +195,20 @@ impl TransferContext<'_> {
     /// Form factor from a receiver to a source element, with visibility:
     /// `sum_q w_q F(x_q -> j) V(x_q, j)`, `V` the fraction of rays from `x_q` to stratified
     /// points of `j` that arrive (1 without rays where nothing can block).
-    pub fn transfer(&self, receiver: &Receiver, source: &ElementGeometry, rng: &mut Rng, scratch: &mut Scratch) -> Transfer {
+    pub fn transfer(
+        &self,
+        receiver: &Receiver,
+        source: &ElementGeometry,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+    ) -> Transfer {
         let corners = source.corners();
         let per_point = self.shadow_rays.div_ceil(receiver.points.len());
         let mut out = Transfer::default();
         if scratch.candidates.len() < receiver.points.len() {
-            scratch.candidates.resize(receiver.points.len(), blockers::Shadows::default());
+            scratch
+                .candidates
+                .resize(receiver.points.len(), blockers::Shadows::default());
             scratch.candidates_for.resize(receiver.points.len(), None);
         }
         for (q, &(x, w)) in receiver.points.iter().enumerate() {
@@ -209,12 +217,16 @@ impl TransferContext<'_> {
                 continue;
             }
             if scratch.candidates_for[q] != Some((x, source.polygon)) {
-                self.blockers.toward_polygon(receiver.polygon, x, receiver.normal, source.polygon, &mut scratch.candidates[q]);
+                self.blockers.toward_polygon(
+                    receiver.polygon,
+                    x,
+                    receiver.normal,
+                    source.polygon,
+                    &mut scratch.candidates[q],
+                );
                 scratch.candidates_for[q] = Some((x, source.polygon));
             }
-            if per_point == 0
-                || !self.blockers.any_may_block(&scratch.candidates[q], corners)
-            {
+            if per_point == 0 || !self.blockers.any_may_block(&scratch.candidates[q], corners) {
                 out.factor += w * f;
                 continue;
             }

@@ -11,7 +11,9 @@ pub struct Rng(u64);
 impl Rng {
     /// A generator for one (seed, a, b) triple, e.g. a receiver-source pair.
     pub fn for_pair(seed: u64, a: u64, b: u64) -> Self {
-        let mut r = Rng(seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F));
+        let mut r = Rng(seed
+            ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F));
         r.next_u64();
         r
     }
@@ -56,9 +58,13 @@ pub fn receiver_points(corners: &[DVec3], m: usize, out: &mut Vec<(DVec3, f64)>)
         let mut total = 0.0;
         for j in 0..m {
             for i in 0..m {
-                let at = |a: usize, b: usize| map_to_element(corners, a as f64 / m as f64, b as f64 / m as f64);
+                let at = |a: usize, b: usize| {
+                    map_to_element(corners, a as f64 / m as f64, b as f64 / m as f64)
+                };
                 let c = [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)];
-                let w = 0.5 * ((c[1] - c[0]).cross(c[2] - c[0]).length() + (c[2] - c[0]).cross(c[3] - c[0]).length());
+                let w = 0.5
+                    * ((c[1] - c[0]).cross(c[2] - c[0]).length()
+                        + (c[2] - c[0]).cross(c[3] - c[0]).length());
                 out.push((crate::mesh::polygon_centroid(&c), w));
                 total += w;
             }
@@ -69,7 +75,8 @@ pub fn receiver_points(corners: &[DVec3], m: usize, out: &mut Vec<(DVec3, f64)>)
         return;
     }
     let (a, b, c) = (corners[0], corners[1], corners[2]);
-    let at = |i: usize, j: usize| a + (b - a) * (i as f64 / m as f64) + (c - a) * (j as f64 / m as f64);
+    let at =
+        |i: usize, j: usize| a + (b - a) * (i as f64 / m as f64) + (c - a) * (j as f64 / m as f64);
     let w = 1.0 / (m * m) as f64;
     for j in 0..m {
         for i in 0..m - j {
@@ -130,7 +137,11 @@ mod tests {
             DVec3::new(1.5, 1.0, 0.0),
             DVec3::new(0.2, 1.2, 0.0),
         ];
-        let tri = [DVec3::ZERO, DVec3::new(1.0, 0.0, 0.0), DVec3::new(0.3, 0.8, 0.0)];
+        let tri = [
+            DVec3::ZERO,
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(0.3, 0.8, 0.0),
+        ];
         let mut pts = Vec::new();
         for corners in [&quad[..], &tri[..]] {
             let centroid = crate::mesh::polygon_centroid(corners);

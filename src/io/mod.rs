@@ -73,7 +73,11 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, LoadError> {
             source: e,
         });
     }
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase) {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+    {
         Some(e) if e == "obj" => obj::load_obj(path),
         _ => Err(LoadError::Format {
             path: path.to_path_buf(),

@@ -45,7 +45,6 @@ pub(crate) fn parse(
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let loaded = tobj::load_obj_buf(&mut BufReader::new(Cursor::new(text)), &options, |mtl| {
         let source = mtl_source(mtl);
@@ -53,9 +52,11 @@ pub(crate) fn parse(
             Ok((p, t)) => {
                 let parsed = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(t.as_bytes())));
                 if parsed.is_err() {
-                    mtl_error
-                        .borrow_mut()
-                        .get_or_insert(LoadError::parse(&p, None, "malformed MTL file"));
+                    mtl_error.borrow_mut().get_or_insert(LoadError::parse(
+                        &p,
+                        None,
+                        "malformed MTL file",
+                    ));
                 }
                 mtl_files.borrow_mut().push((p, t));
                 parsed
@@ -118,10 +119,16 @@ pub(crate) fn parse(
         for arity in arities {
             let face = &mesh.indices[start..start + arity as usize];
             start += arity as usize;
-            builder.face(&model.name, face.iter().map(|&i| position(i)).collect(), material);
+            builder.face(
+                &model.name,
+                face.iter().map(|&i| position(i)).collect(),
+                material,
+            );
         }
     }
-    builder.build().map_err(|e| locate_scene_error(path, &mtl_files, e))
+    builder
+        .build()
+        .map_err(|e| locate_scene_error(path, &mtl_files, e))
 }
 
 /// Checks each `v` and `f` line so that malformed input is reported with its line.
@@ -130,7 +137,9 @@ fn check_lines(path: &Path, text: &str) -> Result<(), LoadError> {
     for (n, line) in text.lines().enumerate() {
         let line_no = n + 1;
         let mut tokens = line.split_whitespace();
-        let bad = |what: &str| LoadError::parse(path, Some(line_no), &format!("{what}: '{}'", line.trim()));
+        let bad = |what: &str| {
+            LoadError::parse(path, Some(line_no), &format!("{what}: '{}'", line.trim()))
+        };
         match tokens.next() {
             Some("v") => {
                 let coords: Vec<&str> = tokens.collect();
@@ -220,7 +229,9 @@ mod tests {
 
     #[test]
     fn malformed_lines_name_the_line() {
-        let e = parse_str("v 0 0 0\nv 1 x 0\n", MTL).unwrap_err().to_string();
+        let e = parse_str("v 0 0 0\nv 1 x 0\n", MTL)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("t.obj:2"), "{e}");
         let e = parse_str("v 0 0 0\nv 1 0 0\nv 1 1 0\nf 1 2 9\n", MTL)
             .unwrap_err()

@@ -80,8 +80,14 @@ pub fn read_ply(path: &Path) -> Result<LitMesh, LoadError> {
         .read_ply(&mut std::io::BufReader::new(file))
         .map_err(|e| LoadError::parse(path, None, &format!("malformed PLY: {e}")))?;
     let bad = |m: &str| LoadError::parse(path, None, m);
-    let vertices = ply.payload.get("vertex").ok_or_else(|| bad("no vertex element"))?;
-    let faces = ply.payload.get("face").ok_or_else(|| bad("no face element"))?;
+    let vertices = ply
+        .payload
+        .get("vertex")
+        .ok_or_else(|| bad("no vertex element"))?;
+    let faces = ply
+        .payload
+        .get("face")
+        .ok_or_else(|| bad("no face element"))?;
     let get = |e: &DefaultElement, k: &str| e.get(k).and_then(Property::to_f32_lossy);
     let names = match vertices.first() {
         Some(v) if v.contains_key("radiosity_r") => ["radiosity_r", "radiosity_g", "radiosity_b"],
@@ -91,7 +97,8 @@ pub fn read_ply(path: &Path) -> Result<LitMesh, LoadError> {
     for v in vertices {
         let f = |k| get(v, k).ok_or_else(|| bad(&format!("vertex lacks float '{k}'")));
         mesh.positions.push(Vec3::new(f("x")?, f("y")?, f("z")?));
-        mesh.radiosity.push([f(names[0])?, f(names[1])?, f(names[2])?]);
+        mesh.radiosity
+            .push([f(names[0])?, f(names[1])?, f(names[2])?]);
     }
     let mut normals = vec![Vec3::ZERO; mesh.positions.len()];
     for face in faces {

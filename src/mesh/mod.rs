@@ -123,7 +123,9 @@ pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport),
             )))
         }
         Resolution::ElementCount(0) => {
-            return Err(MeshError::Resolution("element count must be positive".into()))
+            return Err(MeshError::Resolution(
+                "element count must be positive".into(),
+            ))
         }
         Resolution::ElementCount(n) => size_for_count(scene, n),
     };
@@ -163,7 +165,9 @@ fn divisions(p: &Polygon, h: f64) -> Vec<(usize, usize)> {
     (1..v.len() - 1)
         .map(|k| {
             let t = [v[0], v[k], v[k + 1]];
-            let longest = (0..3).map(|i| t[i].distance(t[(i + 1) % 3])).fold(0.0, f64::max);
+            let longest = (0..3)
+                .map(|i| t[i].distance(t[(i + 1) % 3]))
+                .fold(0.0, f64::max);
             (cells(longest), 0)
         })
         .collect()
@@ -251,7 +255,10 @@ impl Builder {
             let (nu, nv) = divs[0];
             let at = |i: usize, j: usize| {
                 let (u, w) = (i as f64 / nu as f64, j as f64 / nv as f64);
-                (1.0 - u) * (1.0 - w) * v[0] + u * (1.0 - w) * v[1] + u * w * v[2] + (1.0 - u) * w * v[3]
+                (1.0 - u) * (1.0 - w) * v[0]
+                    + u * (1.0 - w) * v[1]
+                    + u * w * v[2]
+                    + (1.0 - u) * w * v[3]
             };
             for j in 0..nv {
                 for i in 0..nu {
@@ -264,12 +271,18 @@ impl Builder {
         for (k, &(n, _)) in divs.iter().enumerate() {
             let (a, b, c) = (v[0], v[k + 1], v[k + 2]);
             // Barycentric lattice point (i, j): a + i/n (b - a) + j/n (c - a).
-            let at = |i: usize, j: usize| a + (b - a) * (i as f64 / n as f64) + (c - a) * (j as f64 / n as f64);
+            let at = |i: usize, j: usize| {
+                a + (b - a) * (i as f64 / n as f64) + (c - a) * (j as f64 / n as f64)
+            };
             for j in 0..n {
                 for i in 0..n - j {
                     self.element(index, polygon, &[at(i, j), at(i + 1, j), at(i, j + 1)]);
                     if i + j + 1 < n {
-                        self.element(index, polygon, &[at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)]);
+                        self.element(
+                            index,
+                            polygon,
+                            &[at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)],
+                        );
                     }
                 }
             }
@@ -327,7 +340,9 @@ mod tests {
         // Interior grid nodes are shared by four quads of one surface.
         assert!(uses.values().any(|s| s.len() >= 4));
         for (node, surfaces) in uses {
-            assert!(surfaces.iter().all(|&s| s == mesh.node_surface[node as usize]));
+            assert!(surfaces
+                .iter()
+                .all(|&s| s == mesh.node_surface[node as usize]));
         }
     }
 
@@ -337,7 +352,11 @@ mod tests {
         for target in [500, 2000, 8000] {
             let (mesh, _) = mesh(&scene, Resolution::ElementCount(target)).unwrap();
             let rel = (mesh.elements.len() as f64 - target as f64).abs() / target as f64;
-            assert!(rel < 0.1, "{} elements for target {target}", mesh.elements.len());
+            assert!(
+                rel < 0.1,
+                "{} elements for target {target}",
+                mesh.elements.len()
+            );
         }
     }
 

@@ -111,7 +111,10 @@ fn display_topology(mesh: &Mesh) -> (Vec<[u32; 3]>, Vec<Vec3>) {
             normals[v as usize] += e.normal * e.area;
         }
     }
-    (triangles, normals.into_iter().map(|n| n.normalize_or_zero()).collect())
+    (
+        triangles,
+        normals.into_iter().map(|n| n.normalize_or_zero()).collect(),
+    )
 }
 
 /// Vertex radiosity by area-weighted averaging over the solution mesh.
@@ -203,7 +206,9 @@ pub fn gather(
                 }
             }
             let exitance = material.exitance();
-            let b = std::array::from_fn(|c| (exitance[c] as f64 + material.reflectance[c] as f64 * irradiance[c]) as f32);
+            let b = std::array::from_fn(|c| {
+                (exitance[c] as f64 + material.reflectance[c] as f64 * irradiance[c]) as f32
+            });
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             if k % 64 == 0 {
                 progress.advance(Stage::Gather, k as u64);

@@ -441,7 +441,11 @@ mod tests {
         let mut b = SceneBuilder::new("t");
         let m = b.material(white());
         let v = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (1.0, 0.5), (0.0, 2.0)];
-        b.face("g", v.iter().map(|&(x, y)| Vec3::new(x, y, 0.0)).collect(), m);
+        b.face(
+            "g",
+            v.iter().map(|&(x, y)| Vec3::new(x, y, 0.0)).collect(),
+            m,
+        );
         assert!(b.build().unwrap_err().to_string().contains("non-convex"));
     }
 }

@@ -6,7 +6,11 @@ use glam::Vec3;
 use std::collections::HashMap;
 
 /// Sets `polygon.surface` for every polygon and returns the surfaces.
-pub(super) fn assign(polygons: &mut [Polygon], groups: &[u32], group_names: &[String]) -> Vec<Surface> {
+pub(super) fn assign(
+    polygons: &mut [Polygon],
+    groups: &[u32],
+    group_names: &[String],
+) -> Vec<Surface> {
     let scale = polygons
         .iter()
         .flat_map(|p| &p.vertices)
@@ -22,10 +26,13 @@ pub(super) fn assign(polygons: &mut [Polygon], groups: &[u32], group_names: &[St
 
     // Link polygons that share an edge (by welded endpoint positions).
     let mut parent: Vec<usize> = (0..polygons.len()).collect();
-    let mut edges: HashMap<((i64, i64, i64), (i64, i64, i64)), Vec<usize>> = HashMap::new();
+    let mut edges: HashMap<(Key, Key), Vec<usize>> = HashMap::new();
     for (i, p) in polygons.iter().enumerate() {
         for k in 0..p.vertices.len() {
-            let (a, b) = (key(p.vertices[k]), key(p.vertices[(k + 1) % p.vertices.len()]));
+            let (a, b) = (
+                key(p.vertices[k]),
+                key(p.vertices[(k + 1) % p.vertices.len()]),
+            );
             edges.entry((a.min(b), a.max(b))).or_default().push(i);
         }
     }
@@ -59,6 +66,9 @@ pub(super) fn assign(polygons: &mut [Polygon], groups: &[u32], group_names: &[St
     }
     surfaces
 }
+
+/// A welded vertex position.
+type Key = (i64, i64, i64);
 
 fn find(parent: &mut [usize], mut i: usize) -> usize {
     while parent[i] != i {

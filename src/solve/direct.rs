@@ -74,9 +74,25 @@ impl Factorization {
             let mut forward = vec![0usize; n];
             let mut inverse = vec![0usize; n];
             let par = Par::Seq;
-            let mut buffer = MemBuffer::new(factor::lu_in_place_scratch::<usize, f64>(n, n, par, Default::default()));
-            factor::lu_in_place(lu.as_mut(), &mut forward, &mut inverse, par, MemStack::new(&mut buffer), Default::default());
-            factors.push(Lu { lu, forward, inverse });
+            let mut buffer = MemBuffer::new(factor::lu_in_place_scratch::<usize, f64>(
+                n,
+                n,
+                par,
+                Default::default(),
+            ));
+            factor::lu_in_place(
+                lu.as_mut(),
+                &mut forward,
+                &mut inverse,
+                par,
+                MemStack::new(&mut buffer),
+                Default::default(),
+            );
+            factors.push(Lu {
+                lu,
+                forward,
+                inverse,
+            });
         }
         Factorization { factors, channel }
     }
@@ -95,7 +111,14 @@ impl Factorization {
             let mut buffer = MemBuffer::new(solve::solve_in_place_scratch::<usize, f64>(n, 1, par));
             // The permutation arrays come from lu_in_place, so they are valid inverses.
             let perm = PermRef::new_checked(&f.forward, &f.inverse, n);
-            solve::solve_in_place(f.lu.as_ref(), f.lu.as_ref(), perm, rhs.as_mut(), par, MemStack::new(&mut buffer));
+            solve::solve_in_place(
+                f.lu.as_ref(),
+                f.lu.as_ref(),
+                perm,
+                rhs.as_mut(),
+                par,
+                MemStack::new(&mut buffer),
+            );
             (0..n).map(|i| rhs[(i, 0)]).collect()
         })
     }

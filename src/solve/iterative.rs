@@ -7,7 +7,11 @@ use crate::progress::{Progress, Stage};
 type Iterated = (Channels, usize, Vec<f64>, [f64; 3]);
 
 /// Jacobi: `B^{k+1} = E + rho F B^k`; the residual of `B^k` is exactly `B^{k+1} - B^k`.
-pub(super) fn jacobi(system: &System, settings: &SolverSettings, progress: &Progress) -> Result<Iterated, SolveError> {
+pub(super) fn jacobi(
+    system: &System,
+    settings: &SolverSettings,
+    progress: &Progress,
+) -> Result<Iterated, SolveError> {
     let n = system.len();
     let mut b = super::to_channels(&system.emission);
     let mut next: Channels = std::array::from_fn(|_| vec![0.0; n]);
@@ -38,7 +42,11 @@ pub(super) fn jacobi(system: &System, settings: &SolverSettings, progress: &Prog
 
 /// Gauss-Seidel: in-place sweeps; when the update falls below the tolerance the true
 /// residual is computed and decides.
-pub(super) fn gauss_seidel(system: &System, settings: &SolverSettings, progress: &Progress) -> Result<Iterated, SolveError> {
+pub(super) fn gauss_seidel(
+    system: &System,
+    settings: &SolverSettings,
+    progress: &Progress,
+) -> Result<Iterated, SolveError> {
     let n = system.len();
     let mut b = super::to_channels(&system.emission);
     let mut history = Vec::new();
@@ -70,7 +78,11 @@ pub(super) fn gauss_seidel(system: &System, settings: &SolverSettings, progress:
     Err(not_converged(Method::GaussSeidel, settings, &history))
 }
 
-pub(super) fn not_converged(method: Method, settings: &SolverSettings, history: &[f64]) -> SolveError {
+pub(super) fn not_converged(
+    method: Method,
+    settings: &SolverSettings,
+    history: &[f64],
+) -> SolveError {
     SolveError::NotConverged {
         method,
         iterations: history.len(),

@@ -225,7 +225,10 @@ fn dot3(row: &[f32], b: &Channels) -> [f64; 3] {
     let mut acc = [[0.0f64; LANES]; 3];
     let n = row.len();
     let split = n - n % LANES;
-    let (r, (b0, (b1, b2))) = (&row[..split], (&b[0][..split], (&b[1][..split], &b[2][..split])));
+    let (r, (b0, (b1, b2))) = (
+        &row[..split],
+        (&b[0][..split], (&b[1][..split], &b[2][..split])),
+    );
     for k in (0..split).step_by(LANES) {
         for l in 0..LANES {
             let f = r[k + l] as f64;
@@ -314,7 +317,11 @@ pub enum SolveError {
 }
 
 /// Solves the system with the chosen method.
-pub fn solve(system: &System, settings: &SolverSettings, progress: &Progress) -> Result<Solution, SolveError> {
+pub fn solve(
+    system: &System,
+    settings: &SolverSettings,
+    progress: &Progress,
+) -> Result<Solution, SolveError> {
     let start = Instant::now();
     if !(settings.tolerance > 0.0 && settings.tolerance < 1.0) {
         return Err(SolveError::Settings(format!(
@@ -355,7 +362,9 @@ pub fn to_channels(rows: &[[f64; 3]]) -> Channels {
 
 /// Per-channel arrays to per-element rows.
 pub fn to_rows(b: &Channels) -> Vec<[f64; 3]> {
-    (0..b[0].len()).map(|i| [b[0][i], b[1][i], b[2][i]]).collect()
+    (0..b[0].len())
+        .map(|i| [b[0][i], b[1][i], b[2][i]])
+        .collect()
 }
 
 /// Euclidean norm over all channels.

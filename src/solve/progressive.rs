@@ -16,7 +16,11 @@ use crate::progress::{Progress, Stage};
 /// Shots between convergence checks, as a fraction of the element count.
 const CHECK_EVERY_FRACTION: usize = 8;
 
-pub(super) fn shoot(system: &System, settings: &SolverSettings, progress: &Progress) -> Result<(Channels, usize, Vec<f64>, [f64; 3]), SolveError> {
+pub(super) fn shoot(
+    system: &System,
+    settings: &SolverSettings,
+    progress: &Progress,
+) -> Result<(Channels, usize, Vec<f64>, [f64; 3]), SolveError> {
     let n = system.len();
     let mut b = super::to_channels(&system.emission);
     let mut unshot = b.clone();
@@ -72,7 +76,9 @@ fn ambient(system: &System, unshot: &Channels) -> [f64; 3] {
             .map(|i| system.area[i] * system.reflectance[i][c])
             .sum::<f64>()
             / total_area;
-        let unshot_power: f64 = (0..system.len()).map(|i| system.area[i] * unshot[c][i]).sum();
+        let unshot_power: f64 = (0..system.len())
+            .map(|i| system.area[i] * unshot[c][i])
+            .sum();
         unshot_power / total_area / (1.0 - mean_reflectance).max(1e-12)
     })
 }

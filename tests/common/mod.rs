@@ -8,7 +8,9 @@ use std::path::PathBuf;
 
 /// Path of a file under tests/data.
 pub fn data(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(path)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(path)
 }
 
 /// Loads an analytic case's scene.
