@@ -37,7 +37,7 @@ pub(super) fn jacobi(
         }
     }
     progress.finish(Stage::Solve);
-    Err(not_converged(Method::Jacobi, settings, &history))
+    Err(not_converged(Method::Jacobi, settings, settings.max_iterations, &history))
 }
 
 /// Gauss-Seidel: in-place sweeps; when the update falls below the tolerance the true
@@ -75,7 +75,7 @@ pub(super) fn gauss_seidel(
         }
     }
     progress.finish(Stage::Solve);
-    Err(not_converged(Method::GaussSeidel, settings, &history))
+    Err(not_converged(Method::GaussSeidel, settings, settings.max_iterations, &history))
 }
 
 pub(super) fn not_converged(
