@@ -81,11 +81,12 @@ pub(super) fn gauss_seidel(
 pub(super) fn not_converged(
     method: Method,
     settings: &SolverSettings,
+    iterations: usize,
     history: &[f64],
 ) -> SolveError {
     SolveError::NotConverged {
         method,
-        iterations: history.len(),
+        iterations,
         residual: history.last().copied().unwrap_or(f64::NAN),
         tolerance: settings.tolerance,
     }
