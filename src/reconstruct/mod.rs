@@ -163,7 +163,8 @@ pub fn gather(
     let start = Instant::now();
     let (triangles, normals) = display_topology(display);
     // Per node: a polygon it lies on and the mean centroid of its elements, used to nudge
-    // border nodes a hair into their surface (kernel and rays are then well defined).
+    // border nodes a hair (1 % of the way) into their surface, where kernel and rays are
+    // well defined.
     let mut polygon = vec![0u32; display.nodes.len()];
     let mut centroid_sum = vec![DVec3::ZERO; display.nodes.len()];
     let mut count = vec![0u32; display.nodes.len()];
@@ -182,7 +183,7 @@ pub fn gather(
         .map(|v| {
             let x = display.nodes[v].as_dvec3();
             let toward = centroid_sum[v] / count[v].max(1) as f64 - x;
-            let x = x + toward * 1e-3;
+            let x = x + toward * 1e-2;
             let normal = normals[v].as_dvec3();
             let material = &scene.materials[scene.polygons[polygon[v] as usize].material as usize];
             let points = [(x, 1.0)];
