@@ -77,7 +77,9 @@ struct Common {
     /// Scene: a built-in name (cornell-box) or a file (.obj)
     #[arg(default_value = "cornell-box")]
     scene: String,
-    /// Quality preset: preview, default, high, reference
+    /// Quality preset. preview: 400 elements, 4 shadow rays, averaged vertices;
+    /// default: 2000 elements, 4 rays, gather on a 2x finer display mesh;
+    /// high: 4000 elements, 4 rays, gather 2x; reference: 16000 elements, 4 rays, gather 2x
     #[arg(long, default_value = "default")]
     quality: Quality,
     /// Target number of elements [default: from the preset]
@@ -113,7 +115,7 @@ struct Common {
     /// Memory limit, e.g. 2GiB or 500MiB [default: 80% of available memory]
     #[arg(long, value_parser = parse_bytes)]
     memory_limit: Option<u64>,
-    /// Seed of the shadow-ray sampling
+    /// Seed of the shadow-ray sampling [default: 1]
     #[arg(long)]
     seed: Option<u64>,
     /// Worker threads [default: all cores]
