@@ -32,7 +32,10 @@ pub fn point_to_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: D
     // sends nothing, and must not: for x on or next to its boundary the contour sum below
     // is then decided by rounding (it jumps between 0 and 1/2 along an edge).
     let height = (x - polygon[0]).dot(polygon_normal);
-    let reach = polygon.iter().map(|p| (*p - x).length()).fold(0.0, f64::max);
+    let reach = polygon
+        .iter()
+        .map(|p| (*p - x).length())
+        .fold(0.0, f64::max);
     if height <= EDGE_ON * reach {
         return 0.0;
     }

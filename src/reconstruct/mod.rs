@@ -21,6 +21,7 @@ use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -117,10 +118,16 @@ fn display_topology(mesh: &Mesh) -> (Vec<[u32; 3]>, Vec<Vec3>) {
     )
 }
 
-/// Vertex radiosity by area-weighted averaging over the solution mesh.
+/// Vertex radiosity by area-weighted averaging over the solution mesh. Nodes on a surface's
+/// border have elements on one side only, so their average is the value half an element
+/// inside; they are extrapolated linearly through the element centroid instead: from a quad,
+/// `B_v = 2 B_e - B_opposite`, from a triangle `B_v = 3 B_e - B_a - B_b`, using only elements
+/// whose other nodes are interior, averaged. Linear fields are reproduced exactly, borders
+/// and corners included.
 pub fn average(mesh: &Mesh, radiosity: &[[f64; 3]]) -> LitMesh {
-    let mut sum = vec![[0.0f64; 3]; mesh.nodes.len()];
-    let mut weight = vec![0.0f64; mesh.nodes.len()];
+    let n = mesh.nodes.len();
+    let mut sum = vec![[0.0f64; 3]; n];
+    let mut weight = vec![0.0f64; n];
     for (e, b) in mesh.elements.iter().zip(radiosity) {
         for &v in e.corners() {
             for c in 0..3 {
@@ -129,15 +136,72 @@ pub fn average(mesh: &Mesh, radiosity: &[[f64; 3]]) -> LitMesh {
             weight[v as usize] += e.area as f64;
         }
     }
+    let mut value: Vec<[f64; 3]> = sum
+        .iter()
+        .zip(&weight)
+        .map(|(s, &w)| s.map(|x| if w > 0.0 { x / w } else { 0.0 }))
+        .collect();
+
+    // Border nodes: on an edge that only one element uses (nodes are per surface).
+    let mut edge_uses: HashMap<(u32, u32), u32> = HashMap::new();
+    for e in &mesh.elements {
+        let c = e.corners();
+        for k in 0..c.len() {
+            let (a, b) = (c[k], c[(k + 1) % c.len()]);
+            *edge_uses.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let mut border = vec![false; n];
+    for (&(a, b), &uses) in &edge_uses {
+        if uses == 1 {
+            border[a as usize] = true;
+            border[b as usize] = true;
+        }
+    }
+    // First from elements whose other nodes are interior, then, pass by pass, from elements
+    // whose other nodes were extrapolated before (nodes near corners).
+    let mut known: Vec<bool> = border.iter().map(|b| !b).collect();
+    loop {
+        let mut extrapolated = vec![[0.0f64; 3]; n];
+        let mut count = vec![0u32; n];
+        for (e, b) in mesh.elements.iter().zip(radiosity) {
+            let c = e.corners();
+            for (k, &v) in c.iter().enumerate() {
+                if known[v as usize] {
+                    continue;
+                }
+                // The nodes that, with v, have the centroid as their mean.
+                let others: &[u32] = if c.len() == 4 {
+                    &c[(k + 2) % 4..(k + 2) % 4 + 1]
+                } else {
+                    &[c[(k + 1) % 3], c[(k + 2) % 3]]
+                };
+                if others.iter().any(|&o| !known[o as usize]) {
+                    continue;
+                }
+                let weight = others.len() as f64 + 1.0;
+                for ch in 0..3 {
+                    let rest: f64 = others.iter().map(|&o| value[o as usize][ch]).sum();
+                    extrapolated[v as usize][ch] += (weight * b[ch] - rest).max(0.0);
+                }
+                count[v as usize] += 1;
+            }
+        }
+        if count.iter().all(|&c| c == 0) {
+            break;
+        }
+        for v in 0..n {
+            if count[v] > 0 {
+                value[v] = extrapolated[v].map(|x| x / count[v] as f64);
+                known[v] = true;
+            }
+        }
+    }
     let (triangles, normals) = display_topology(mesh);
     LitMesh {
         positions: mesh.nodes.clone(),
         normals,
-        radiosity: sum
-            .iter()
-            .zip(&weight)
-            .map(|(s, &w)| s.map(|x| if w > 0.0 { (x / w) as f32 } else { 0.0 }))
-            .collect(),
+        radiosity: value.iter().map(|b| b.map(|x| x as f32)).collect(),
         triangles,
     }
 }
@@ -231,4 +295,52 @@ pub fn gather(
         seconds: start.elapsed().as_secs_f64(),
     };
     (lit, report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{mesh, Resolution};
+    use crate::scene::{Material, SceneBuilder};
+
+    #[test]
+    fn averaging_reproduces_linear_fields_up_to_the_border() {
+        let mut b = SceneBuilder::new("square");
+        let m = b.material(Material {
+            name: "m".into(),
+            reflectance: [0.5; 3],
+            emission: [1.0; 3],
+        });
+        b.face(
+            "g",
+            vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+            m,
+        );
+        b.face(
+            "t",
+            vec![
+                Vec3::new(2.0, 0.0, 0.0),
+                Vec3::new(3.0, 0.0, 0.0),
+                Vec3::new(2.0, 1.0, 0.0),
+            ],
+            m,
+        );
+        let scene = b.build().unwrap();
+        let (mesh, _) = mesh(&scene, Resolution::ElementSize(0.25)).unwrap();
+        let field = |p: Vec3| 1.0 + 2.0 * p.x as f64 + 0.5 * p.y as f64;
+        let radiosity: Vec<[f64; 3]> = mesh
+            .elements
+            .iter()
+            .map(|e| [field(e.centroid); 3])
+            .collect();
+        let lit = average(&mesh, &radiosity);
+        for (p, b) in lit.positions.iter().zip(&lit.radiosity) {
+            assert!(
+                (b[0] as f64 - field(*p)).abs() < 1e-5,
+                "at {p}: {} vs {}",
+                b[0],
+                field(*p)
+            );
+        }
+    }
 }

@@ -7,22 +7,36 @@ use crate::progress::{Progress, Stage};
 type Iterated = (Channels, usize, Vec<f64>, [f64; 3]);
 
 /// Jacobi: `B^{k+1} = E + rho F B^k`, every element from the previous iterate.
-pub(super) fn jacobi(system: &System, settings: &SolverSettings, progress: &Progress) -> Result<Iterated, SolveError> {
+pub(super) fn jacobi(
+    system: &System,
+    settings: &SolverSettings,
+    progress: &Progress,
+) -> Result<Iterated, SolveError> {
     iterate(Method::Jacobi, system, settings, progress)
 }
 
 /// Gauss-Seidel: in-place sweeps, each element gathering the latest values.
-pub(super) fn gauss_seidel(system: &System, settings: &SolverSettings, progress: &Progress) -> Result<Iterated, SolveError> {
+pub(super) fn gauss_seidel(
+    system: &System,
+    settings: &SolverSettings,
+    progress: &Progress,
+) -> Result<Iterated, SolveError> {
     iterate(Method::GaussSeidel, system, settings, progress)
 }
 
 /// Sweeps until the update falls below the tolerance; then the true residual is computed
 /// and decides (for Jacobi the update is the residual of the previous iterate, so the new
 /// one always passes).
-fn iterate(method: Method, system: &System, settings: &SolverSettings, progress: &Progress) -> Result<Iterated, SolveError> {
+fn iterate(
+    method: Method,
+    system: &System,
+    settings: &SolverSettings,
+    progress: &Progress,
+) -> Result<Iterated, SolveError> {
     let n = system.len();
     let mut b = super::to_channels(&system.emission);
-    let mut next: Option<Channels> = (method == Method::Jacobi).then(|| std::array::from_fn(|_| vec![0.0; n]));
+    let mut next: Option<Channels> =
+        (method == Method::Jacobi).then(|| std::array::from_fn(|_| vec![0.0; n]));
     let mut history = Vec::new();
     progress.start(Stage::Solve, settings.max_iterations as u64);
     for sweep in 1..=settings.max_iterations {
@@ -56,7 +70,12 @@ fn iterate(method: Method, system: &System, settings: &SolverSettings, progress:
         }
     }
     progress.finish(Stage::Solve);
-    Err(not_converged(method, settings, settings.max_iterations, &history))
+    Err(not_converged(
+        method,
+        settings,
+        settings.max_iterations,
+        &history,
+    ))
 }
 
 pub(super) fn not_converged(

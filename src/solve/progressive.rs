@@ -65,7 +65,12 @@ pub(super) fn shoot(
         }
     }
     progress.finish(Stage::Solve);
-    Err(not_converged(Method::Progressive, settings, max_shots, &history))
+    Err(not_converged(
+        Method::Progressive,
+        settings,
+        max_shots,
+        &history,
+    ))
 }
 
 /// Ambient radiosity of the unshot power: `R * sum A_j dB_j / sum A`, `R = 1 / (1 - rho_avg)`.

@@ -4,18 +4,41 @@ use super::*;
 use crate::form_factor::sample::Rng;
 
 /// A random dense system: rows of F sum to `row_sum`, F_ii = 0.
-fn system(n: usize, row_sum: f64, reflectance: f64, seed: u64) -> (FormFactors, Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<f64>) {
+fn system(
+    n: usize,
+    row_sum: f64,
+    reflectance: f64,
+    seed: u64,
+) -> (FormFactors, Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<f64>) {
     let mut rng = Rng::for_pair(seed, n as u64, 0);
     let mut values = vec![0.0f32; n * n];
     for i in 0..n {
-        let row: Vec<f64> = (0..n).map(|j| if i == j { 0.0 } else { rng.next_f64() }).collect();
+        let row: Vec<f64> = (0..n)
+            .map(|j| if i == j { 0.0 } else { rng.next_f64() })
+            .collect();
         let total: f64 = row.iter().sum();
         for j in 0..n {
             values[i * n + j] = (row[j] / total * row_sum) as f32;
         }
     }
-    let rho = (0..n).map(|i| [reflectance, reflectance * 0.5, reflectance * (i % 3) as f64 / 2.0]).collect();
-    let emission = (0..n).map(|i| if i % 7 == 0 { [1.0, 2.0, 3.0] } else { [0.0; 3] }).collect();
+    let rho = (0..n)
+        .map(|i| {
+            [
+                reflectance,
+                reflectance * 0.5,
+                reflectance * (i % 3) as f64 / 2.0,
+            ]
+        })
+        .collect();
+    let emission = (0..n)
+        .map(|i| {
+            if i % 7 == 0 {
+                [1.0, 2.0, 3.0]
+            } else {
+                [0.0; 3]
+            }
+        })
+        .collect();
     let area = (0..n).map(|_| 0.5 + rng.next_f64()).collect();
     (FormFactors::from_rows(n, values), rho, emission, area)
 }
@@ -28,17 +51,22 @@ fn solve_all(n: usize, row_sum: f64, reflectance: f64) -> Vec<Solution> {
         emission,
         area,
     };
-    [Method::Direct, Method::Jacobi, Method::GaussSeidel, Method::Progressive]
-        .into_iter()
-        .map(|method| {
-            let settings = SolverSettings {
-                method,
-                tolerance: 1e-10,
-                max_iterations: 100_000,
-            };
-            solve(&sys, &settings, &Progress::none()).unwrap()
-        })
-        .collect()
+    [
+        Method::Direct,
+        Method::Jacobi,
+        Method::GaussSeidel,
+        Method::Progressive,
+    ]
+    .into_iter()
+    .map(|method| {
+        let settings = SolverSettings {
+            method,
+            tolerance: 1e-10,
+            max_iterations: 100_000,
+        };
+        solve(&sys, &settings, &Progress::none()).unwrap()
+    })
+    .collect()
 }
 
 #[test]
@@ -49,7 +77,12 @@ fn residuals_fall_below_tolerance_and_solvers_agree() {
         // Tolerance scaled to the problem: f64 LU is accurate to ~ n * eps.
         assert!(solutions[0].report.residual < 8.0 * n as f64 * f64::EPSILON * 100.0);
         for s in &solutions[1..] {
-            assert!(s.report.residual < 1e-10, "{:?}: {}", s.report.method, s.report.residual);
+            assert!(
+                s.report.residual < 1e-10,
+                "{:?}: {}",
+                s.report.method,
+                s.report.residual
+            );
             let worst = s
                 .radiosity
                 .iter()
@@ -96,7 +129,11 @@ fn energy_balance_holds_for_reciprocal_factors() {
     };
     let s = solve(&sys, &SolverSettings::default(), &Progress::none()).unwrap();
     for c in 0..3 {
-        assert!(s.report.energy.relative_imbalance[c].abs() < 1e-5, "{:?}", s.report.energy);
+        assert!(
+            s.report.energy.relative_imbalance[c].abs() < 1e-5,
+            "{:?}",
+            s.report.energy
+        );
     }
 }
 
@@ -135,7 +172,10 @@ fn too_few_iterations_is_an_error_not_a_result() {
             max_iterations: 3,
         };
         let e = solve(&sys, &settings, &Progress::none()).unwrap_err();
-        assert!(matches!(e, SolveError::NotConverged { .. }), "{method}: {e}");
+        assert!(
+            matches!(e, SolveError::NotConverged { .. }),
+            "{method}: {e}"
+        );
     }
 }
 
