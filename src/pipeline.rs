@@ -258,6 +258,7 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
                 vertices: lit.positions.len(),
                 triangles: lit.triangles.len(),
                 rays: 0,
+                buried_vertices: 0,
                 seconds: t.elapsed().as_secs_f64(),
             };
             (lit, report)

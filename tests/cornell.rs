@@ -6,12 +6,16 @@ mod common;
 
 use common::{data, run};
 use radiosity::evaluate::{self, Matching};
-use radiosity::form_factor::FormFactors;
+use radiosity::form_factor::blockers::Blockers;
+use radiosity::form_factor::sample::Rng;
+use radiosity::form_factor::{ElementGeometry, FormFactors, Receiver, Scratch, TransferContext};
 use radiosity::mesh::Resolution;
+use radiosity::pipeline;
 use radiosity::pipeline::{Quality, Settings};
 use radiosity::progress::Progress;
 use radiosity::scene::cornell_box;
 use radiosity::solve::{self, Factorization, Method, SolverSettings, System};
+use radiosity::visibility::{Backend, Visibility};
 use radiosity::{io, reconstruct};
 
 fn small(elements: usize) -> Settings {
@@ -123,28 +127,48 @@ fn results_do_not_depend_on_the_thread_count() {
 #[test]
 fn occlusion_only_removes_light_and_energy_balances() {
     let scene = cornell_box();
-    let mut open = small(400);
-    open.form_factors.shadow_rays = 0;
-    let unoccluded = run(&scene, &open);
-    let occluded = run(&scene, &small(400));
-    let n = occluded.form_factors.len();
+    let (mesh, _) = radiosity::mesh::mesh(&scene, Resolution::ElementCount(400)).unwrap();
+    let geometry = ElementGeometry::of_mesh(&mesh);
+    let visibility = Visibility::new(&pipeline::scene_triangles(&scene), Backend::Auto).unwrap();
+    let blockers = Blockers::new(&scene);
+    let context = TransferContext {
+        visibility: &visibility,
+        blockers: &blockers,
+        shadow_rays: 16,
+        offset: 1e-5,
+    };
+    let mut scratch = Scratch::default();
     let mut removed = 0.0;
-    for i in 0..n {
-        for j in 0..n {
-            let (f, g) = (
-                occluded.form_factors.get(i, j),
-                unoccluded.form_factors.get(i, j),
+    for (i, e) in mesh.elements.iter().enumerate() {
+        let points = [(e.centroid.as_dvec3(), 1.0)];
+        let receiver = Receiver {
+            points: &points,
+            normal: e.normal.as_dvec3(),
+            polygon: e.polygon,
+        };
+        for (j, source) in geometry.iter().enumerate() {
+            let t = context.transfer(
+                &receiver,
+                source,
+                &mut Rng::for_pair(1, i as u64, j as u64),
+                &mut scratch,
             );
             assert!(
-                f <= g * (1.0 + 1e-6),
-                "pair ({i},{j}): occluded {f} > unoccluded {g}"
+                t.factor <= t.unoccluded * (1.0 + 1e-12),
+                "pair ({i},{j}): {t:?}"
             );
-            removed += (g - f) as f64;
+            assert!(t.blocked <= t.rays);
+            removed += t.unoccluded - t.factor;
         }
     }
-    assert!(removed > 1.0, "the blocks must occlude something");
+    assert!(
+        removed > 1.0,
+        "the blocks must occlude something: {removed}"
+    );
     // The box is open at the front: what is emitted is absorbed or escapes. The balance
-    // holds to the reciprocity of the centroid factors (measured 4e-3 here).
+    // holds to the reciprocity of the centroid factors: measured -1.2e-2 at 400 elements,
+    // -7e-3 at 1000, -3.3e-3 at 2000.
+    let occluded = run(&scene, &small(1000));
     let e = &occluded.solution.report.energy;
     for c in 0..3 {
         assert!(e.relative_imbalance[c].abs() < 1e-2, "{e:?}");

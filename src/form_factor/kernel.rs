@@ -19,8 +19,8 @@ use std::f64::consts::PI;
 /// plus one per clipping plane).
 const MAX_CLIPPED: usize = 8;
 
-/// Elevation (radians) of x over a source's plane below which the source is seen edge-on.
-const EDGE_ON: f64 = 1e-4;
+/// Cosine of 1 degree: sources within it of the receiver's facing send nothing.
+const PARALLEL_COS: f64 = 0.999_847_695;
 
 /// Unoccluded form factor from the differential area (`x`, `n`) to the convex planar
 /// polygon `polygon` whose front normal is `polygon_normal` (unit vectors).
@@ -28,15 +28,14 @@ const EDGE_ON: f64 = 1e-4;
 /// Zero when `x` is behind or in the polygon's plane, or the polygon is below x's horizon.
 pub fn point_to_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> f64 {
     debug_assert!(polygon.len() < MAX_CLIPPED);
-    // Only the front side emits; a polygon seen edge-on (x within 1e-4 rad of its plane)
-    // sends nothing, and must not: for x on or next to its boundary the contour sum below
-    // is then decided by rounding (it jumps between 0 and 1/2 along an edge).
-    let height = (x - polygon[0]).dot(polygon_normal);
-    let reach = polygon
-        .iter()
-        .map(|p| (*p - x).length())
-        .fold(0.0, f64::max);
-    if height <= EDGE_ON * reach {
+    // Only the front side emits.
+    if (x - polygon[0]).dot(polygon_normal) <= 0.0 {
+        return 0.0;
+    }
+    // A source facing the receiver's way within a degree lies in or below its horizon, up
+    // to a sliver worth at most ~1/300 of it. It must count as nothing: for x on its
+    // boundary (the fold of a warped quad) the contour sum below is decided by rounding.
+    if n.dot(polygon_normal) >= PARALLEL_COS {
         return 0.0;
     }
     let mut clipped = [DVec3::ZERO; MAX_CLIPPED];

@@ -56,6 +56,9 @@ impl Default for FormFactorSettings {
 pub struct FormFactors {
     n: usize,
     values: Vec<f32>,
+    /// Fraction of each element's area that sees the scene (below 1 where part of it is
+    /// buried under an object standing on it).
+    visible: Vec<f32>,
 }
 
 impl FormFactors {
@@ -67,7 +70,16 @@ impl FormFactors {
     /// Builds a matrix from row-major values (`n * n` of them).
     pub fn from_rows(n: usize, values: Vec<f32>) -> Self {
         assert_eq!(values.len(), n * n, "form factor matrix must be n x n");
-        FormFactors { n, values }
+        FormFactors {
+            n,
+            values,
+            visible: vec![1.0; n],
+        }
+    }
+
+    /// Fraction of element i's area that sees the scene (1 unless part of it is buried).
+    pub fn visible_fraction(&self, i: usize) -> f32 {
+        self.visible[i]
     }
 
     /// Number of elements.
@@ -107,6 +119,9 @@ pub struct FormFactorReport {
     pub rays: u64,
     /// Shadow rays that were blocked.
     pub blocked_rays: u64,
+    /// Elements whose receiver points were buried and that were re-estimated from the
+    /// visible points of a finer split.
+    pub buried_receivers: u64,
     /// Wall-clock time, s.
     pub seconds: f64,
 }
@@ -185,6 +200,8 @@ pub struct Scratch {
 pub struct Transfer {
     /// Form factor with visibility.
     pub factor: f64,
+    /// Form factor without visibility.
+    pub unoccluded: f64,
     /// Rays cast.
     pub rays: u32,
     /// Rays blocked.
@@ -216,6 +233,7 @@ impl TransferContext<'_> {
             if f <= 0.0 {
                 continue;
             }
+            out.unoccluded += w * f;
             if scratch.candidates_for[q] != Some((x, source.polygon)) {
                 self.blockers.toward_polygon(
                     receiver.polygon,
@@ -258,6 +276,41 @@ impl TransferContext<'_> {
     }
 }
 
+/// A receiver point is buried (under an object standing on its surface, inside a solid) when
+/// less than this fraction of what it would see unoccluded is visible.
+pub const BURIED_FRACTION: f64 = 0.05;
+
+/// Fills `row` with the factors from `receiver` (on element `i`) to every element; returns
+/// (with visibility, without) row sums.
+fn fill_row(
+    context: &TransferContext,
+    geometry: &[ElementGeometry],
+    i: usize,
+    receiver: &Receiver,
+    seed: u64,
+    row: &mut [f32],
+    report: &mut FormFactorReport,
+) -> (f64, f64) {
+    let mut scratch = Scratch::default();
+    let (mut seen, mut unoccluded) = (0.0, 0.0);
+    for (j, f) in row.iter_mut().enumerate() {
+        *f = 0.0;
+        // Elements of one planar polygon do not see each other.
+        if geometry[j].polygon == receiver.polygon {
+            continue;
+        }
+        let mut rng = Rng::for_pair(seed, i as u64, j as u64);
+        let t = context.transfer(receiver, &geometry[j], &mut rng, &mut scratch);
+        *f = t.factor as f32;
+        seen += t.factor;
+        unoccluded += t.unoccluded;
+        report.unoccluded_pairs += (t.factor > 0.0 && t.rays == 0) as u64;
+        report.rays += t.rays as u64;
+        report.blocked_rays += t.blocked as u64;
+    }
+    (seen, unoccluded)
+}
+
 /// Computes the dense form factor matrix of a mesh.
 pub fn compute(
     mesh: &Mesh,
@@ -269,15 +322,16 @@ pub fn compute(
     let start = Instant::now();
     let n = mesh.elements.len();
     let mut values = vec![0.0f32; n * n];
+    let mut visible = vec![1.0f32; n];
     let done = AtomicUsize::new(0);
     progress.start(Stage::FormFactors, n as u64);
     let report = values
         .par_chunks_mut(n.max(1))
+        .zip(visible.par_iter_mut())
         .enumerate()
-        .map(|(i, row)| {
+        .map(|(i, (row, visible))| {
             let mut report = FormFactorReport::default();
             let mut points = Vec::new();
-            let mut scratch = Scratch::default();
             let g = &geometry[i];
             sample::receiver_points(g.corners(), settings.receiver_points, &mut points);
             let receiver = Receiver {
@@ -285,21 +339,49 @@ pub fn compute(
                 normal: g.normal,
                 polygon: g.polygon,
             };
-            for (j, f) in row.iter_mut().enumerate() {
-                // Elements of one planar polygon do not see each other.
-                if geometry[j].polygon == g.polygon {
-                    continue;
+            let (seen, unoccluded) = fill_row(
+                context,
+                geometry,
+                i,
+                &receiver,
+                settings.seed,
+                row,
+                &mut report,
+            );
+            if seen < BURIED_FRACTION * unoccluded {
+                // The receiver points are buried, but part of the element may be in the open
+                // (the floor along a block's edge): estimate from the points of a finer split
+                // that see the scene, so the element's radiosity is that of its visible part.
+                report.buried_receivers += 1;
+                let mut sub = Vec::new();
+                sample::receiver_points(g.corners(), settings.receiver_points.max(3), &mut sub);
+                let mut sum = vec![0.0f64; n];
+                let mut kept = 0.0;
+                let mut sub_row = vec![0.0f32; n];
+                for (q, &(x, w)) in sub.iter().enumerate() {
+                    let point = [(x, 1.0)];
+                    let one = Receiver {
+                        points: &point,
+                        ..receiver
+                    };
+                    let seed = settings.seed ^ (q as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                    let (s, u) =
+                        fill_row(context, geometry, i, &one, seed, &mut sub_row, &mut report);
+                    if s >= BURIED_FRACTION * u {
+                        for (acc, &f) in sum.iter_mut().zip(&sub_row) {
+                            *acc += w * f as f64;
+                        }
+                        kept += w;
+                    }
                 }
-                let mut rng = Rng::for_pair(settings.seed, i as u64, j as u64);
-                let t = context.transfer(&receiver, &geometry[j], &mut rng, &mut scratch);
-                *f = t.factor as f32;
-                if t.factor > 0.0 {
-                    report.pairs += 1;
-                    report.unoccluded_pairs += (t.rays == 0) as u64;
+                if kept > 0.0 {
+                    for (f, acc) in row.iter_mut().zip(&sum) {
+                        *f = (acc / kept) as f32;
+                    }
                 }
-                report.rays += t.rays as u64;
-                report.blocked_rays += t.blocked as u64;
+                *visible = kept as f32;
             }
+            report.pairs += row.iter().filter(|&&f| f > 0.0).count() as u64;
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress.advance(Stage::FormFactors, k as u64);
             report
@@ -309,6 +391,7 @@ pub fn compute(
             unoccluded_pairs: a.unoccluded_pairs + b.unoccluded_pairs,
             rays: a.rays + b.rays,
             blocked_rays: a.blocked_rays + b.blocked_rays,
+            buried_receivers: a.buried_receivers + b.buried_receivers,
             seconds: 0.0,
         });
     progress.finish(Stage::FormFactors);
@@ -316,5 +399,5 @@ pub fn compute(
         seconds: start.elapsed().as_secs_f64(),
         ..report
     };
-    (FormFactors { n, values }, report)
+    (FormFactors { n, values, visible }, report)
 }

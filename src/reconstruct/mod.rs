@@ -15,7 +15,7 @@
 //! or creases.
 
 use crate::form_factor::sample::Rng;
-use crate::form_factor::{ElementGeometry, Receiver, Scratch, TransferContext};
+use crate::form_factor::{ElementGeometry, Receiver, Scratch, TransferContext, BURIED_FRACTION};
 use crate::mesh::Mesh;
 use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
@@ -94,6 +94,9 @@ pub struct ReconstructReport {
     pub triangles: usize,
     /// Shadow rays cast by the gather.
     pub rays: u64,
+    /// Vertices that see almost nothing (inside a solid, under an object) and took their
+    /// visible neighbours' mean.
+    pub buried_vertices: usize,
     /// Wall-clock time, s.
     pub seconds: f64,
 }
@@ -206,6 +209,13 @@ pub fn average(mesh: &Mesh, radiosity: &[[f64; 3]]) -> LitMesh {
     }
 }
 
+/// One vertex's gather.
+struct Gathered {
+    radiosity: [f32; 3],
+    rays: u64,
+    buried: bool,
+}
+
 /// An element solution to gather from.
 pub struct ElementSolution<'a> {
     /// Element geometry.
@@ -242,7 +252,7 @@ pub fn gather(
     let done = AtomicUsize::new(0);
     let total = display.nodes.len();
     progress.start(Stage::Gather, total as u64);
-    let results: Vec<([f32; 3], u64)> = (0..total)
+    let results: Vec<Gathered> = (0..total)
         .into_par_iter()
         .map(|v| {
             let x = display.nodes[v].as_dvec3();
@@ -258,7 +268,7 @@ pub fn gather(
             };
             let mut scratch = Scratch::default();
             let mut irradiance = [0.0f64; 3];
-            let mut rays = 0u64;
+            let (mut rays, mut seen, mut unoccluded) = (0u64, 0.0, 0.0);
             for (j, source) in geometry.iter().enumerate() {
                 if source.polygon == polygon[v] {
                     continue;
@@ -266,6 +276,8 @@ pub fn gather(
                 let mut rng = Rng::for_pair(seed ^ 0x6761_7468_6572, v as u64, j as u64);
                 let t = context.transfer(&receiver, source, &mut rng, &mut scratch);
                 rays += t.rays as u64;
+                seen += t.factor;
+                unoccluded += t.unoccluded;
                 for c in 0..3 {
                     irradiance[c] += t.factor * radiosity[j][c];
                 }
@@ -278,20 +290,54 @@ pub fn gather(
             if k % 64 == 0 {
                 progress.advance(Stage::Gather, k as u64);
             }
-            (b, rays)
+            Gathered {
+                radiosity: b,
+                rays,
+                buried: seen < BURIED_FRACTION * unoccluded,
+            }
         })
         .collect();
     progress.finish(Stage::Gather);
+    let mut radiosity: Vec<[f32; 3]> = results.iter().map(|r| r.radiosity).collect();
+    // Buried vertices (under a block standing on the floor) are never seen, but their
+    // darkness would be interpolated into the visible side of every triangle that crosses
+    // the contact line: they take the mean of their visible neighbours instead.
+    let mut neighbours: Vec<Vec<u32>> = vec![Vec::new(); total];
+    for t in &triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            neighbours[a as usize].push(b);
+            neighbours[b as usize].push(a);
+        }
+    }
+    let mut buried_vertices = 0;
+    for v in (0..total).filter(|&v| results[v].buried) {
+        buried_vertices += 1;
+        let open: Vec<u32> = neighbours[v]
+            .iter()
+            .copied()
+            .filter(|&u| !results[u as usize].buried)
+            .collect();
+        if !open.is_empty() {
+            radiosity[v] = std::array::from_fn(|c| {
+                open.iter()
+                    .map(|&u| results[u as usize].radiosity[c])
+                    .sum::<f32>()
+                    / open.len() as f32
+            });
+        }
+    }
     let lit = LitMesh {
         positions: display.nodes.clone(),
         normals,
-        radiosity: results.iter().map(|r| r.0).collect(),
+        radiosity,
         triangles,
     };
     let report = ReconstructReport {
         vertices: lit.positions.len(),
         triangles: lit.triangles.len(),
-        rays: results.iter().map(|r| r.1).sum(),
+        rays: results.iter().map(|r| r.rays).sum(),
+        buried_vertices,
         seconds: start.elapsed().as_secs_f64(),
     };
     (lit, report)

@@ -99,7 +99,7 @@ pub struct System<'a> {
     pub reflectance: Vec<[f64; 3]>,
     /// Emitted exitance `E = pi Le` of each element, W/m^2.
     pub emission: Vec<[f64; 3]>,
-    /// Element areas, m^2.
+    /// Element areas that see the scene, m^2 (the geometric area less any buried part).
     pub area: Vec<f64>,
 }
 
@@ -119,7 +119,13 @@ impl<'a> System<'a> {
                 .iter()
                 .map(|e| material(e).exitance().map(|x| x as f64))
                 .collect(),
-            area: mesh.elements.iter().map(|e| e.area as f64).collect(),
+            // The area that takes part: buried parts neither receive nor emit.
+            area: mesh
+                .elements
+                .iter()
+                .enumerate()
+                .map(|(i, e)| e.area as f64 * form_factors.visible_fraction(i) as f64)
+                .collect(),
         }
     }
 

@@ -3,13 +3,11 @@
 use super::*;
 use crate::form_factor::sample::Rng;
 
+/// Form factors, reflectance, emission and areas of a synthetic system.
+type Parts = (FormFactors, Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<f64>);
+
 /// A random dense system: rows of F sum to `row_sum`, F_ii = 0.
-fn system(
-    n: usize,
-    row_sum: f64,
-    reflectance: f64,
-    seed: u64,
-) -> (FormFactors, Vec<[f64; 3]>, Vec<[f64; 3]>, Vec<f64>) {
+fn system(n: usize, row_sum: f64, reflectance: f64, seed: u64) -> Parts {
     let mut rng = Rng::for_pair(seed, n as u64, 0);
     let mut values = vec![0.0f32; n * n];
     for i in 0..n {
