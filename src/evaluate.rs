@@ -100,22 +100,14 @@ type Matched<'a> = (&'a Probe, f64, [f64; 3]);
 
 /// Scores a lit mesh against probes.
 pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
-    let tris: Vec<([DVec3; 3], DVec3, [u32; 3])> = mesh
-        .triangles
-        .iter()
-        .filter_map(|t| {
-            let p = t.map(|i| mesh.positions[i as usize].as_dvec3());
-            let n = (p[1] - p[0]).cross(p[2] - p[0]);
-            (n.length() > 1e-14).then(|| (p, n.normalize(), *t))
-        })
-        .collect();
+    let tris = triangles(mesh);
     let mut matched: Vec<Matched> = Vec::new();
     let mut unmatched = 0;
     for probe in probes {
         let p = DVec3::from(probe.position);
         let n = DVec3::from(probe.normal);
         let mut best: Option<(f64, [f64; 3])> = None;
-        for (v, normal, idx) in &tris {
+        for (v, normal, idx, _) in &tris {
             if normal.dot(n) <= matching.min_dot || (p - v[0]).dot(*normal).abs() > matching.tol {
                 continue;
             }
@@ -245,15 +237,7 @@ pub struct CheckResult {
 /// Runs analytic checks against a lit mesh (normal agreement: dot >= 0.999).
 pub fn run_checks(mesh: &LitMesh, checks: &[Check]) -> Vec<CheckResult> {
     const NORMAL_DOT: f64 = 0.999;
-    let tris: Vec<([DVec3; 3], DVec3, [u32; 3], f64)> = mesh
-        .triangles
-        .iter()
-        .filter_map(|t| {
-            let p = t.map(|i| mesh.positions[i as usize].as_dvec3());
-            let n = (p[1] - p[0]).cross(p[2] - p[0]);
-            (n.length() > 0.0).then(|| (p, n.normalize(), *t, 0.5 * n.length()))
-        })
-        .collect();
+    let tris = triangles(mesh);
     let value = |idx: &[u32; 3], bary: [f64; 3]| -> [f64; 3] {
         std::array::from_fn(|c| {
             (0..3)
@@ -378,6 +362,18 @@ pub fn format_score(score: &Score) -> String {
         o.n, o.rel_rms, o.max_rel, o.bias, score.unmatched
     );
     out
+}
+
+/// The non-degenerate triangles of a mesh: corners, unit normal (winding), vertex ids, area.
+fn triangles(mesh: &LitMesh) -> Vec<([DVec3; 3], DVec3, [u32; 3], f64)> {
+    mesh.triangles
+        .iter()
+        .filter_map(|t| {
+            let p = t.map(|i| mesh.positions[i as usize].as_dvec3());
+            let n = (p[1] - p[0]).cross(p[2] - p[0]);
+            (n.length() > 1e-14).then(|| (p, n.normalize(), *t, 0.5 * n.length()))
+        })
+        .collect()
 }
 
 /// Distance from `p` to triangle `t` and the barycentric coordinates of the closest point

@@ -23,11 +23,11 @@ use std::time::Instant;
 pub enum Quality {
     /// Quick look: coarse mesh, few rays, averaged vertices.
     Preview,
-    /// Validated default: 2.4 % probe error on the Cornell box in 4 s on one core.
+    /// Validated default: 1.8 % probe error on the Cornell box in 4 s on one core.
     Default,
-    /// Finer: 1.3 % probe error on the Cornell box in 14 s.
+    /// Finer: 1.0 % probe error on the Cornell box in 18 s.
     High,
-    /// 16k elements, 1 GiB: 0.4 % probe error on the Cornell box in 3.5 minutes.
+    /// 16k elements, 1 GiB: 0.3 % probe error on the Cornell box in 4 minutes.
     Reference,
 }
 
@@ -339,9 +339,10 @@ impl Report {
         format!(
             "scene {}: {} polygons, {} elements, {} nodes\n\
              \x20 visibility    {} ({:.2} s)\n\
-             \x20 form factors  {} pairs ({} unoccluded), {} rays ({:.1} Mrays/s over rays and gather), {:.2} s\n\
+             \x20 form factors  {} pairs ({} cast no rays), {} rays, {} buried receivers, {:.2} s\n\
              \x20 solve         {}: {} iterations, residual {:.2e}, energy imbalance {:.1e}, {:.2} s\n\
              \x20 reconstruct   {} vertices, {} triangles, {} rays, {:.2} s\n\
+             \x20 rays          {:.1} M/s over form factors and gather\n\
              \x20 memory        {} estimated for the matrix, peak {}\n",
             self.scene,
             self.polygons,
@@ -352,7 +353,7 @@ impl Report {
             ff.pairs,
             ff.unoccluded_pairs,
             ff.rays,
-            (ff.rays + self.reconstruct.rays) as f64 / 1e6 / ray_s,
+            ff.buried_receivers,
             t.form_factors,
             s.method,
             s.iterations,
@@ -363,6 +364,7 @@ impl Report {
             self.reconstruct.triangles,
             self.reconstruct.rays,
             t.reconstruct,
+            (ff.rays + self.reconstruct.rays) as f64 / 1e6 / ray_s,
             memory::human(self.estimated_bytes),
             memory::human(self.peak_memory_bytes),
         )
