@@ -311,18 +311,31 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
     })
 }
 
-/// A camera for scenes that bring none: from in front of the bounding box (toward -z of
-/// its centre), looking at the centre with +y up, far enough to see all of it.
+/// A camera for scenes that bring none: it looks at the centre of the bounding box from the
+/// side most front faces face (the area-weighted mean normal, when it is clear), else from
+/// -z with +y up (the Cornell box convention, right for closed rooms), far enough to see
+/// all of it.
 pub fn default_camera(scene: &Scene) -> crate::render::Camera {
     let (lo, hi) = scene.bounds();
     let centre = (lo + hi) / 2.0;
     let radius = ((hi - lo).length() / 2.0).max(1e-3);
     let vfov_deg: f32 = 40.0;
     let distance = radius / (vfov_deg.to_radians() / 2.0).sin();
+    let area_normal: Vec3 = scene.polygons.iter().map(|p| p.area_vector() / 2.0).sum();
+    let facing = if area_normal.length() > 0.3 * scene.total_area() as f32 {
+        area_normal.normalize()
+    } else {
+        -Vec3::Z
+    };
+    let up = if facing.y.abs() > 0.9 {
+        -Vec3::Z * facing.y.signum()
+    } else {
+        Vec3::Y
+    };
     crate::render::Camera {
-        eye: centre - Vec3::Z * distance,
+        eye: centre + facing * distance,
         target: centre,
-        up: Vec3::Y,
+        up,
         vfov_deg,
         width: 512,
         height: 512,
@@ -368,5 +381,36 @@ impl Report {
             memory::human(self.estimated_bytes),
             memory::human(self.peak_memory_bytes),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Material, SceneBuilder};
+
+    #[test]
+    fn default_camera_faces_the_front_sides() {
+        // A lone floor facing +z is seen from above, centred.
+        let mut b = SceneBuilder::new("floor");
+        let m = b.material(Material {
+            name: "m".into(),
+            reflectance: [0.5; 3],
+            emission: [1.0; 3],
+        });
+        b.face(
+            "g",
+            vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+            m,
+        );
+        let camera = default_camera(&b.build().unwrap());
+        assert!(
+            camera.eye.z > 1.0 && camera.validate().is_ok(),
+            "{camera:?}"
+        );
+        assert!((camera.target - Vec3::new(0.5, 0.5, 0.0)).length() < 1e-6);
+        // A closed room (normals cancel) is seen from -z with +y up.
+        let camera = default_camera(&crate::scene::cornell_box());
+        assert!(camera.eye.z < 0.0 && camera.up == Vec3::Y, "{camera:?}");
     }
 }
