@@ -237,13 +237,22 @@ impl Bars {
         };
         match e {
             Event::Start(stage, total) => {
-                let bar = ProgressBar::new(total);
-                bar.set_style(
-                    ProgressStyle::with_template(
+                // A total of 0: not known in advance (solver sweeps), so a spinner.
+                let (bar, template) = if total == 0 {
+                    (
+                        ProgressBar::new_spinner(),
+                        "{prefix:>13} {spinner} {pos} {elapsed_precise}",
+                    )
+                } else {
+                    (
+                        ProgressBar::new(total),
                         "{prefix:>13} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}",
                     )
-                    .unwrap_or_else(|_| ProgressStyle::default_bar())
-                    .progress_chars("=> "),
+                };
+                bar.set_style(
+                    ProgressStyle::with_template(template)
+                        .unwrap_or_else(|_| ProgressStyle::default_bar())
+                        .progress_chars("=> "),
                 );
                 bar.set_prefix(stage.name());
                 bars.insert(stage, bar);

@@ -29,7 +29,7 @@ impl Stage {
 /// An event: a stage starts with a total, advances, or finishes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Event {
-    /// Work of a stage begins; `total` units.
+    /// Work of a stage begins; `total` units (0: not known in advance).
     Start(Stage, u64),
     /// `done` units of the stage are complete.
     Advance(Stage, u64),

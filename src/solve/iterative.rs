@@ -38,7 +38,8 @@ fn iterate(
     let mut next: Option<Channels> =
         (method == Method::Jacobi).then(|| std::array::from_fn(|_| vec![0.0; n]));
     let mut history = Vec::new();
-    progress.start(Stage::Solve, settings.max_iterations as u64);
+    // How many sweeps it takes is not known in advance.
+    progress.start(Stage::Solve, 0);
     for sweep in 1..=settings.max_iterations {
         let previous_norm = norm(&b);
         let mut diff2 = 0.0;

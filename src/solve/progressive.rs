@@ -28,7 +28,7 @@ pub(super) fn shoot(
     let max_shots = settings.max_iterations.saturating_mul(n.max(1));
     let check_every = (n / CHECK_EVERY_FRACTION).max(1);
     let ff = system.form_factors;
-    progress.start(Stage::Solve, max_shots as u64);
+    progress.start(Stage::Solve, 0);
     for shot in 1..=max_shots {
         // Pick the largest unshot power.
         let (mut j, mut best) = (0, -1.0);
