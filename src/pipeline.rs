@@ -136,6 +136,8 @@ pub struct Report {
     pub scene: String,
     /// Input polygons.
     pub polygons: usize,
+    /// What building the scene dropped or split.
+    pub input: crate::scene::SceneReport,
     /// Meshing.
     pub mesh: MeshReport,
     /// Ray-casting backend that ran.
@@ -293,6 +295,7 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
     let report = Report {
         scene: scene.name.clone(),
         polygons: scene.polygons.len(),
+        input: scene.report.clone(),
         mesh: mesh_report,
         visibility_backend: visibility.name().to_string(),
         form_factors: ff_report,
@@ -350,7 +353,7 @@ impl Report {
         let t = &self.seconds;
         let ray_s = (t.form_factors + t.reconstruct).max(1e-9);
         format!(
-            "scene {}: {} polygons, {} elements, {} nodes\n\
+            "scene {}: {} polygons ({} faces read, {} degenerate dropped, {} non-planar split), {} elements, {} nodes\n\
              \x20 visibility    {} ({:.2} s)\n\
              \x20 form factors  {} pairs ({} cast no rays), {} rays, {} buried receivers, {:.2} s\n\
              \x20 solve         {}: {} iterations, residual {:.2e}, energy imbalance {:.1e}, {:.2} s\n\
@@ -359,6 +362,9 @@ impl Report {
              \x20 memory        {} estimated for the matrix, peak {}\n",
             self.scene,
             self.polygons,
+            self.input.input_faces,
+            self.input.degenerate_dropped,
+            self.input.nonplanar_split,
             self.mesh.elements,
             self.mesh.nodes,
             self.visibility_backend,
