@@ -23,7 +23,8 @@
 //! // Form factors: closed-form kernel times shadow-ray visibility.
 //! let rays = visibility::Visibility::new(&pipeline::scene_triangles(&scene), visibility::Backend::Auto).unwrap();
 //! let blockers = Blockers::new(&scene);
-//! let context = TransferContext { visibility: &rays, blockers: &blockers, shadow_rays: 4, offset: 1e-5 };
+//! let edges = form_factor::edges::PolygonEdges::new(&scene, &mesh);
+//! let context = TransferContext { visibility: &rays, blockers: &blockers, shadow_rays: 4, offset: 1e-5, edges: &edges };
 //! let geometry = ElementGeometry::of_mesh(&mesh);
 //! let settings = form_factor::FormFactorSettings::default();
 //! let (f, _) = form_factor::compute(&mesh, &geometry, &context, &settings, &Progress::none());

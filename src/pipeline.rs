@@ -1,6 +1,7 @@
 //! The whole method in one call: scene -> mesh -> form factors -> solve -> reconstruct,
 //! with settings presets, a memory guard before the big allocation, and one report.
 
+use crate::form_factor::edges::PolygonEdges;
 use crate::form_factor::{
     self, blockers::Blockers, ElementGeometry, FormFactorReport, FormFactorSettings, FormFactors,
     TransferContext,
@@ -236,11 +237,13 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
     // Form factors.
     let geometry = ElementGeometry::of_mesh(&mesh);
     let offset = 1e-5 * scene.diagonal() as f64;
+    let edges = PolygonEdges::new(scene, &mesh);
     let context = TransferContext {
         visibility: &visibility,
         blockers: &blockers,
         shadow_rays: settings.form_factors.shadow_rays,
         offset,
+        edges: &edges,
     };
     let (form_factors, ff_report) =
         form_factor::compute(&mesh, &geometry, &context, &settings.form_factors, progress);

@@ -7,6 +7,7 @@ mod common;
 use common::{data, run};
 use radiosity::evaluate::{self, Matching};
 use radiosity::form_factor::blockers::Blockers;
+use radiosity::form_factor::edges::PolygonEdges;
 use radiosity::form_factor::sample::Rng;
 use radiosity::form_factor::{ElementGeometry, FormFactors, Receiver, Scratch, TransferContext};
 use radiosity::mesh::Resolution;
@@ -131,11 +132,13 @@ fn occlusion_only_removes_light_and_energy_balances() {
     let geometry = ElementGeometry::of_mesh(&mesh);
     let visibility = Visibility::new(&pipeline::scene_triangles(&scene), Backend::Auto).unwrap();
     let blockers = Blockers::new(&scene);
+    let edges = PolygonEdges::new(&scene, &mesh);
     let context = TransferContext {
         visibility: &visibility,
         blockers: &blockers,
         shadow_rays: 16,
         offset: 1e-5,
+        edges: &edges,
     };
     let mut scratch = Scratch::default();
     let mut removed = 0.0;

@@ -45,18 +45,32 @@ pub fn point_to_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: D
     }
     let mut sum = 0.0;
     for k in 0..count {
-        let a = clipped[k] - x;
-        let b = clipped[(k + 1) % count] - x;
-        let c = a.cross(b);
-        let len = c.length();
-        // An edge on a line through x subtends no solid angle.
-        if len <= 1e-300 {
-            continue;
-        }
-        let gamma = len.atan2(a.dot(b));
-        sum += gamma * n.dot(c) / len;
+        sum += edge_term(x, n, clipped[k], clipped[(k + 1) % count]);
     }
     (sum / (2.0 * PI)).abs()
+}
+
+/// One edge's share of the contour sum, `gamma n . unit(r_a x r_b)`: the sum over a polygon's
+/// edges (in order) is `2 pi` times its factor, so elements sharing an edge share the term
+/// with opposite signs.
+pub fn edge_term(x: DVec3, n: DVec3, a: DVec3, b: DVec3) -> f64 {
+    let (a, b) = (a - x, b - x);
+    let c = a.cross(b);
+    let len = c.length();
+    // An edge on a line through x subtends no solid angle.
+    if len <= 1e-300 {
+        return 0.0;
+    }
+    len.atan2(a.dot(b)) * n.dot(c) / len
+}
+
+/// Whether every part of `polygon` can be summed without clipping: x strictly in front of it,
+/// not facing its way, and the whole polygon above x's horizon. Then the factor to any piece
+/// of it is `|sum of edge_term| / (2 pi)`.
+pub fn needs_no_clipping(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> bool {
+    (x - polygon[0]).dot(polygon_normal) > 0.0
+        && n.dot(polygon_normal) < PARALLEL_COS
+        && polygon.iter().all(|p| n.dot(*p - x) >= 0.0)
 }
 
 /// Sutherland-Hodgman clip of a convex polygon to the half-space `n . (y - x) >= 0`.

@@ -16,6 +16,7 @@
 //! result does not depend on the number of threads.
 
 pub mod blockers;
+pub mod edges;
 pub mod kernel;
 pub mod sample;
 
@@ -173,6 +174,8 @@ pub struct TransferContext<'a> {
     pub shadow_rays: usize,
     /// Distance ray ends are lifted off their surfaces, m.
     pub offset: f64,
+    /// Shared edges of each polygon's elements.
+    pub edges: &'a edges::PolygonEdges,
 }
 
 /// A receiving point set: an element's quadrature points or a single point. Shadow rays
@@ -191,6 +194,8 @@ pub struct Receiver<'a> {
 #[derive(Default)]
 pub struct Scratch {
     targets: Vec<DVec3>,
+    terms: Vec<f64>,
+    factors: Vec<f64>,
     candidates: Vec<blockers::Shadows>,
     candidates_for: Vec<Option<(DVec3, u32)>>,
 }
@@ -220,59 +225,140 @@ impl TransferContext<'_> {
         scratch: &mut Scratch,
     ) -> Transfer {
         let corners = source.corners();
-        let per_point = self.shadow_rays.div_ceil(receiver.points.len());
         let mut out = Transfer::default();
+        self.ensure_candidates(receiver, scratch);
+        for (q, &(x, w)) in receiver.points.iter().enumerate() {
+            let f = kernel::point_to_polygon(x, receiver.normal, corners, source.normal);
+            self.add_point(q, x, w, f, receiver, source, rng, scratch, &mut out);
+        }
+        out
+    }
+
+    /// Adds one receiver point's share `w F V` to `out`, given its unoccluded factor `f`.
+    #[allow(clippy::too_many_arguments)]
+    fn add_point(
+        &self,
+        q: usize,
+        x: DVec3,
+        w: f64,
+        f: f64,
+        receiver: &Receiver,
+        source: &ElementGeometry,
+        rng: &mut Rng,
+        scratch: &mut Scratch,
+        out: &mut Transfer,
+    ) {
+        let corners = source.corners();
+        let per_point = self.shadow_rays.div_ceil(receiver.points.len());
+        if f <= 0.0 {
+            return;
+        }
+        out.unoccluded += w * f;
+        if scratch.candidates_for[q] != Some((x, source.polygon)) {
+            self.blockers.toward_polygon(
+                receiver.polygon,
+                x,
+                receiver.normal,
+                source.polygon,
+                &mut scratch.candidates[q],
+            );
+            scratch.candidates_for[q] = Some((x, source.polygon));
+        }
+        if per_point == 0 || !self.blockers.any_may_block(&scratch.candidates[q], corners) {
+            out.factor += w * f;
+            return;
+        }
+        sample::stratified_points(corners, per_point, rng, &mut scratch.targets);
+        let from = x + receiver.normal * self.offset;
+        // Only targets above the receiver's horizon count: the kernel has already clipped
+        // the rest away, and rays to it would pass through the receiver's own surface.
+        let (mut cast, mut blocked) = (0u32, 0u32);
+        for t in &scratch.targets {
+            if (*t - x).dot(receiver.normal) <= 0.0 {
+                continue;
+            }
+            cast += 1;
+            let to = *t + source.normal * self.offset;
+            if self.visibility.occluded(from.as_vec3(), to.as_vec3()) {
+                blocked += 1;
+            }
+        }
+        if cast > 0 {
+            out.factor += w * f * (cast - blocked) as f64 / cast as f64;
+        } else {
+            // Every jittered target fell below the horizon: a sliver; leave it unoccluded.
+            out.factor += w * f;
+        }
+        out.rays += cast;
+        out.blocked += blocked;
+    }
+
+    /// Transfers from a receiver to every element not on the receiver's own polygon, in
+    /// element order, with one generator per pair seeded from (seed, `receiver_id`, j).
+    /// Single-point receivers evaluate the kernel once per shared edge of each polygon's
+    /// elements where no clipping is needed.
+    pub fn for_each_source(
+        &self,
+        receiver: &Receiver,
+        receiver_id: u64,
+        geometry: &[ElementGeometry],
+        seed: u64,
+        scratch: &mut Scratch,
+        mut each: impl FnMut(usize, Transfer),
+    ) {
+        let mut j = 0;
+        while j < geometry.len() {
+            let polygon = geometry[j].polygon;
+            let elements = self.edges.elements(polygon);
+            debug_assert_eq!(elements.start, j);
+            if polygon == receiver.polygon {
+                j = elements.end;
+                continue;
+            }
+            let shared = receiver.points.len() == 1 && {
+                let (x, n) = (receiver.points[0].0, receiver.normal);
+                let mut terms = std::mem::take(&mut scratch.terms);
+                let mut factors = std::mem::take(&mut scratch.factors);
+                let ok = self.edges.factors(polygon, x, n, &mut terms, &mut factors);
+                scratch.terms = terms;
+                scratch.factors = factors;
+                ok
+            };
+            for k in elements.clone() {
+                let mut rng = Rng::for_pair(seed, receiver_id, k as u64);
+                let t = if shared {
+                    let (x, w) = receiver.points[0];
+                    let f = scratch.factors[k - elements.start];
+                    let mut out = Transfer::default();
+                    self.ensure_candidates(receiver, scratch);
+                    self.add_point(
+                        0,
+                        x,
+                        w,
+                        f,
+                        receiver,
+                        &geometry[k],
+                        &mut rng,
+                        scratch,
+                        &mut out,
+                    );
+                    out
+                } else {
+                    self.transfer(receiver, &geometry[k], &mut rng, scratch)
+                };
+                each(k, t);
+            }
+            j = elements.end.max(j + 1);
+        }
+    }
+
+    fn ensure_candidates(&self, receiver: &Receiver, scratch: &mut Scratch) {
         if scratch.candidates.len() < receiver.points.len() {
             scratch
                 .candidates
                 .resize(receiver.points.len(), blockers::Shadows::default());
             scratch.candidates_for.resize(receiver.points.len(), None);
         }
-        for (q, &(x, w)) in receiver.points.iter().enumerate() {
-            let f = kernel::point_to_polygon(x, receiver.normal, corners, source.normal);
-            if f <= 0.0 {
-                continue;
-            }
-            out.unoccluded += w * f;
-            if scratch.candidates_for[q] != Some((x, source.polygon)) {
-                self.blockers.toward_polygon(
-                    receiver.polygon,
-                    x,
-                    receiver.normal,
-                    source.polygon,
-                    &mut scratch.candidates[q],
-                );
-                scratch.candidates_for[q] = Some((x, source.polygon));
-            }
-            if per_point == 0 || !self.blockers.any_may_block(&scratch.candidates[q], corners) {
-                out.factor += w * f;
-                continue;
-            }
-            sample::stratified_points(corners, per_point, rng, &mut scratch.targets);
-            let from = x + receiver.normal * self.offset;
-            // Only targets above the receiver's horizon count: the kernel has already clipped
-            // the rest away, and rays to it would pass through the receiver's own surface.
-            let (mut cast, mut blocked) = (0u32, 0u32);
-            for t in &scratch.targets {
-                if (*t - x).dot(receiver.normal) <= 0.0 {
-                    continue;
-                }
-                cast += 1;
-                let to = *t + source.normal * self.offset;
-                if self.visibility.occluded(from.as_vec3(), to.as_vec3()) {
-                    blocked += 1;
-                }
-            }
-            if cast > 0 {
-                out.factor += w * f * (cast - blocked) as f64 / cast as f64;
-            } else {
-                // Every jittered target fell below the horizon: a sliver; leave it unoccluded.
-                out.factor += w * f;
-            }
-            out.rays += cast;
-            out.blocked += blocked;
-        }
-        out
     }
 }
 
@@ -293,21 +379,16 @@ fn fill_row(
 ) -> (f64, f64) {
     let mut scratch = Scratch::default();
     let (mut seen, mut unoccluded) = (0.0, 0.0);
-    for (j, f) in row.iter_mut().enumerate() {
-        *f = 0.0;
-        // Elements of one planar polygon do not see each other.
-        if geometry[j].polygon == receiver.polygon {
-            continue;
-        }
-        let mut rng = Rng::for_pair(seed, i as u64, j as u64);
-        let t = context.transfer(receiver, &geometry[j], &mut rng, &mut scratch);
-        *f = t.factor as f32;
+    // Elements of the receiver's own planar polygon do not see it.
+    row.fill(0.0);
+    context.for_each_source(receiver, i as u64, geometry, seed, &mut scratch, |j, t| {
+        row[j] = t.factor as f32;
         seen += t.factor;
         unoccluded += t.unoccluded;
         report.unoccluded_pairs += (t.factor > 0.0 && t.rays == 0) as u64;
         report.rays += t.rays as u64;
         report.blocked_rays += t.blocked as u64;
-    }
+    });
     (seen, unoccluded)
 }
 

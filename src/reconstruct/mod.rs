@@ -14,7 +14,6 @@
 //! Vertices are never shared between surfaces, so nothing bleeds across surfaces, materials
 //! or creases.
 
-use crate::form_factor::sample::Rng;
 use crate::form_factor::{ElementGeometry, Receiver, Scratch, TransferContext, BURIED_FRACTION};
 use crate::mesh::Mesh;
 use crate::progress::{Progress, Stage};
@@ -269,19 +268,21 @@ pub fn gather(
             let mut scratch = Scratch::default();
             let mut irradiance = [0.0f64; 3];
             let (mut rays, mut seen, mut unoccluded) = (0u64, 0.0, 0.0);
-            for (j, source) in geometry.iter().enumerate() {
-                if source.polygon == polygon[v] {
-                    continue;
-                }
-                let mut rng = Rng::for_pair(seed ^ 0x6761_7468_6572, v as u64, j as u64);
-                let t = context.transfer(&receiver, source, &mut rng, &mut scratch);
-                rays += t.rays as u64;
-                seen += t.factor;
-                unoccluded += t.unoccluded;
-                for c in 0..3 {
-                    irradiance[c] += t.factor * radiosity[j][c];
-                }
-            }
+            context.for_each_source(
+                &receiver,
+                v as u64,
+                geometry,
+                seed ^ 0x6761_7468_6572,
+                &mut scratch,
+                |j, t| {
+                    rays += t.rays as u64;
+                    seen += t.factor;
+                    unoccluded += t.unoccluded;
+                    for c in 0..3 {
+                        irradiance[c] += t.factor * radiosity[j][c];
+                    }
+                },
+            );
             let exitance = material.exitance();
             let b = std::array::from_fn(|c| {
                 (exitance[c] as f64 + material.reflectance[c] as f64 * irradiance[c]) as f32
