@@ -24,11 +24,11 @@ use std::time::Instant;
 pub enum Quality {
     /// Quick look: coarse mesh, few rays, averaged vertices.
     Preview,
-    /// Validated default: 1.8 % probe error on the Cornell box in 4 s on one core.
+    /// Validated default: 1.8 % probe error on the Cornell box in 3 s on one core.
     Default,
-    /// Finer: 1.0 % probe error on the Cornell box in 18 s.
+    /// Finer: 1.0 % probe error on the Cornell box in 11 s.
     High,
-    /// 16k elements, 1 GiB: 0.3 % probe error on the Cornell box in 4 minutes.
+    /// 16k elements, 1 GiB: 0.3 % probe error on the Cornell box in 3 minutes.
     Reference,
 }
 
