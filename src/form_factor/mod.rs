@@ -296,7 +296,8 @@ impl TransferContext<'_> {
     /// Transfers from a receiver to every element not on the receiver's own polygon, in
     /// element order, with one generator per pair seeded from (seed, `receiver_id`, j).
     /// Single-point receivers evaluate the kernel once per shared edge of each polygon's
-    /// elements where no clipping is needed.
+    /// elements where no clipping is needed. `geometry` must be the mesh `self.edges` was
+    /// built from.
     pub fn for_each_source(
         &self,
         receiver: &Receiver,
@@ -312,18 +313,17 @@ impl TransferContext<'_> {
             let elements = self.edges.elements(polygon);
             debug_assert_eq!(elements.start, j);
             if polygon == receiver.polygon {
-                j = elements.end;
+                j = elements.end.max(j + 1);
                 continue;
             }
-            let shared = receiver.points.len() == 1 && {
-                let (x, n) = (receiver.points[0].0, receiver.normal);
-                let mut terms = std::mem::take(&mut scratch.terms);
-                let mut factors = std::mem::take(&mut scratch.factors);
-                let ok = self.edges.factors(polygon, x, n, &mut terms, &mut factors);
-                scratch.terms = terms;
-                scratch.factors = factors;
-                ok
-            };
+            let shared = receiver.points.len() == 1
+                && self.edges.factors(
+                    polygon,
+                    receiver.points[0].0,
+                    receiver.normal,
+                    &mut scratch.terms,
+                    &mut scratch.factors,
+                );
             for k in elements.clone() {
                 let mut rng = Rng::for_pair(seed, receiver_id, k as u64);
                 let t = if shared {
