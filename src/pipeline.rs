@@ -396,22 +396,11 @@ impl Report {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::{Material, SceneBuilder};
 
     #[test]
     fn default_camera_faces_the_front_sides() {
         // A lone floor facing +z is seen from above, centred.
-        let mut b = SceneBuilder::new("floor");
-        let m = b.material(Material {
-            name: "m".into(),
-            reflectance: [0.5; 3],
-            emission: [1.0; 3],
-        });
-        b.face(
-            "g",
-            vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
-            m,
-        );
+        let (b, _) = crate::scene::unit_square_builder();
         let camera = default_camera(&b.build().unwrap());
         assert!(
             camera.eye.z > 1.0 && camera.validate().is_ok(),

@@ -348,21 +348,10 @@ pub fn gather(
 mod tests {
     use super::*;
     use crate::mesh::{mesh, Resolution};
-    use crate::scene::{Material, SceneBuilder};
 
     #[test]
     fn averaging_reproduces_linear_fields_up_to_the_border() {
-        let mut b = SceneBuilder::new("square");
-        let m = b.material(Material {
-            name: "m".into(),
-            reflectance: [0.5; 3],
-            emission: [1.0; 3],
-        });
-        b.face(
-            "g",
-            vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
-            m,
-        );
+        let (mut b, m) = crate::scene::unit_square_builder();
         b.face(
             "t",
             vec![

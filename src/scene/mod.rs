@@ -379,6 +379,24 @@ fn check_convex(vertices: &[Vec3]) -> Result<(), String> {
     Ok(())
 }
 
+/// A builder holding one grey emitting material and the unit square in the z = 0 plane
+/// (facing +z), for tests to add to.
+#[cfg(test)]
+pub(crate) fn unit_square_builder() -> (SceneBuilder, MaterialId) {
+    let mut b = SceneBuilder::new("square");
+    let m = b.material(Material {
+        name: "m".into(),
+        reflectance: [0.5; 3],
+        emission: [1.0; 3],
+    });
+    b.face(
+        "g",
+        vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+        m,
+    );
+    (b, m)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
