@@ -6,28 +6,12 @@ use crate::progress::{Progress, Stage};
 
 type Iterated = (Channels, usize, Vec<f64>, [f64; 3]);
 
-/// Jacobi: `B^{k+1} = E + rho F B^k`, every element from the previous iterate.
-pub(super) fn jacobi(
-    system: &System,
-    settings: &SolverSettings,
-    progress: &Progress,
-) -> Result<Iterated, SolveError> {
-    iterate(Method::Jacobi, system, settings, progress)
-}
-
-/// Gauss-Seidel: in-place sweeps, each element gathering the latest values.
-pub(super) fn gauss_seidel(
-    system: &System,
-    settings: &SolverSettings,
-    progress: &Progress,
-) -> Result<Iterated, SolveError> {
-    iterate(Method::GaussSeidel, system, settings, progress)
-}
-
-/// Sweeps until the update falls below the tolerance; then the true residual is computed
-/// and decides (for Jacobi the update is the residual of the previous iterate, so the new
-/// one always passes).
-fn iterate(
+/// Jacobi (`B^{k+1} = E + rho F B^k`, every element from the previous iterate) or
+/// Gauss-Seidel (in place, each element gathering the latest values), chosen by `method`.
+/// Sweeps until the update falls below the tolerance; then the true residual is computed and
+/// decides (for Jacobi the update is the residual of the previous iterate, so the new one
+/// always passes).
+pub(super) fn iterate(
     method: Method,
     system: &System,
     settings: &SolverSettings,

@@ -337,8 +337,9 @@ pub fn solve(
     }
     system.check_solvable()?;
     let (b, iterations, residual_history, ambient) = match settings.method {
-        Method::Jacobi => iterative::jacobi(system, settings, progress)?,
-        Method::GaussSeidel => iterative::gauss_seidel(system, settings, progress)?,
+        Method::Jacobi | Method::GaussSeidel => {
+            iterative::iterate(settings.method, system, settings, progress)?
+        }
         Method::Progressive => progressive::shoot(system, settings, progress)?,
         Method::Direct => {
             let b = Factorization::new(system).solve_channels(&system.emission);
