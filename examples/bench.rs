@@ -67,6 +67,15 @@ fn main() -> anyhow::Result<()> {
         if let Some(m) = value("--solver") {
             s.solver.method = m.parse().map_err(anyhow::Error::msg)?;
         }
+        if let Some(t) = value("--link-tolerance") {
+            s.hierarchy.link_tolerance = t.parse()?;
+        }
+        if let Some(e) = value("--min-edge") {
+            s.hierarchy.min_edge = e.parse()?;
+        }
+        if let Some(r) = value("--link-rays") {
+            s.hierarchy.shadow_rays = r.parse()?;
+        }
     }
 
     println!(
@@ -115,6 +124,13 @@ fn main() -> anyhow::Result<()> {
             score.overall.bias,
             score.unmatched,
         );
+        if let Some(h) = &r.hierarchy {
+            println!(
+                "{:>16}  hierarchy: {} nodes, {} leaves, {} links ({} with clusters), {} rays, {} passes, {:.1} MiB",
+                "", h.nodes, h.leaves, h.links, h.cluster_links, h.rays, h.passes,
+                h.bytes as f64 / (1 << 20) as f64
+            );
+        }
         if args.iter().any(|a| a == "--surfaces") {
             for (s, st) in &score.per_surface {
                 println!(

@@ -97,6 +97,14 @@ struct Common {
     /// Most solver sweeps [default: 1000]
     #[arg(long)]
     max_iterations: Option<usize>,
+    /// Hierarchical solver: tolerance of a link's error (relative radiosity error weighted
+    /// by the square root of the receiver's share of the area) [default: from the preset]
+    #[arg(long)]
+    link_tolerance: Option<f64>,
+    /// Hierarchical solver: smallest patch edge as a fraction of the scene's diagonal
+    /// [default: from the preset]
+    #[arg(long)]
+    min_edge: Option<f64>,
     /// Shadow rays per element pair that could be blocked [default: from the preset]
     #[arg(long)]
     shadow_rays: Option<usize>,
@@ -150,6 +158,13 @@ impl Common {
         if let Some(r) = self.shadow_rays {
             s.form_factors.shadow_rays = r;
             s.reconstruct.shadow_rays = r;
+            s.hierarchy.shadow_rays = r;
+        }
+        if let Some(t) = self.link_tolerance {
+            s.hierarchy.link_tolerance = t;
+        }
+        if let Some(e) = self.min_edge {
+            s.hierarchy.min_edge = e;
         }
         if let Some(q) = self.receiver_points {
             s.form_factors.receiver_points = q;
@@ -162,6 +177,7 @@ impl Common {
         }
         if let Some(seed) = self.seed {
             s.form_factors.seed = seed;
+            s.hierarchy.seed = seed;
         }
         s.visibility = self.backend;
         s.memory_limit = self.memory_limit;

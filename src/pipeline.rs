@@ -11,6 +11,9 @@ use crate::mesh::{self, Mesh, MeshError, MeshReport, Resolution};
 use crate::progress::Progress;
 use crate::reconstruct::{self, ElementSolution, LitMesh, ReconstructReport, ReconstructSettings};
 use crate::scene::Scene;
+use crate::solve::hierarchical::{
+    self, HierarchicalSettings, HierarchicalSolution, HierarchyReport,
+};
 use crate::solve::{
     self, Factorization, Method, Solution, SolveError, SolveReport, SolverSettings, System,
 };
@@ -59,6 +62,8 @@ pub struct Settings {
     pub visibility: Backend,
     /// Solver.
     pub solver: SolverSettings,
+    /// Hierarchical solver (when `solver.method` is hierarchical).
+    pub hierarchy: HierarchicalSettings,
     /// Vertex reconstruction.
     pub reconstruct: ReconstructSettings,
     /// Memory limit in bytes; `None`: 80 % of the memory available at start.
@@ -88,6 +93,7 @@ impl Settings {
             },
             visibility: Backend::Auto,
             solver: SolverSettings::default(),
+            hierarchy: HierarchicalSettings::default(),
             reconstruct: ReconstructSettings {
                 method,
                 display_subdivision: subdivision,
@@ -143,8 +149,10 @@ pub struct Report {
     pub mesh: MeshReport,
     /// Ray-casting backend that ran.
     pub visibility_backend: String,
-    /// Form factors.
+    /// Form factors (dense solvers).
     pub form_factors: FormFactorReport,
+    /// Nodes and links (hierarchical solver).
+    pub hierarchy: Option<HierarchyReport>,
     /// Solver.
     pub solve: SolveReport,
     /// Reconstruction.
@@ -159,11 +167,13 @@ pub struct Report {
 
 /// A solved scene.
 pub struct Output {
-    /// Solution mesh.
+    /// Solution mesh: the elements (dense solvers) or the hierarchy's leaves.
     pub mesh: Mesh,
-    /// Form factors (kept for relighting and analysis).
-    pub form_factors: FormFactors,
-    /// Element solution.
+    /// Form factors, kept for relighting and analysis (dense solvers).
+    pub form_factors: Option<FormFactors>,
+    /// Nodes, links and node radiosity (hierarchical solver).
+    pub hierarchy: Option<HierarchicalSolution>,
+    /// Radiosity of each element of `mesh`.
     pub solution: Solution,
     /// Display mesh with vertex radiosity.
     pub lit: LitMesh,
@@ -216,6 +226,137 @@ pub fn scene_triangles(scene: &Scene) -> Vec<[Vec3; 3]> {
 
 /// Runs the method on a scene.
 pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
+    let method = settings.solver.method.resolve(scene.polygons.len());
+    let settings = &Settings {
+        solver: SolverSettings {
+            method,
+            ..settings.solver.clone()
+        },
+        ..settings.clone()
+    };
+    if method == Method::Hierarchical {
+        run_hierarchical(scene, settings, progress)
+    } else {
+        run_dense(scene, settings, progress)
+    }
+}
+
+/// Bytes a hierarchical solution of `scene` is expected to need before refinement, with a
+/// display mesh of `display` elements: nodes, links and per-node values for each input
+/// polygon, and the display mesh.
+pub fn estimate_hierarchical_bytes(scene: &Scene, display: usize) -> u64 {
+    2048 * scene.polygons.len() as u64 + 256 * display as u64
+}
+
+/// Hierarchical radiosity: links instead of a matrix, evaluated at the display mesh.
+fn run_hierarchical(
+    scene: &Scene,
+    settings: &Settings,
+    progress: &Progress,
+) -> Result<Output, Error> {
+    let mut seconds = StageTimes::default();
+    let t = Instant::now();
+    let (display, mesh_report) = mesh::mesh(scene, settings.resolution)?;
+    seconds.mesh = t.elapsed().as_secs_f64();
+    let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
+    let estimated_bytes = estimate_hierarchical_bytes(scene, display.elements.len());
+    if estimated_bytes > limit {
+        return Err(MemoryError {
+            what: "the hierarchy and display mesh".into(),
+            elements: display.elements.len(),
+            needed: estimated_bytes,
+            limit,
+            fit: (display.elements.len() as f64 * limit as f64 / estimated_bytes as f64) as usize,
+        }
+        .into());
+    }
+
+    let t = Instant::now();
+    let visibility = Visibility::new(&scene_triangles(scene), settings.visibility)?;
+    seconds.visibility = t.elapsed().as_secs_f64();
+
+    let (solved, solve_report) = hierarchical::solve(
+        scene,
+        &visibility,
+        &settings.hierarchy,
+        &settings.solver,
+        progress,
+    )?;
+    seconds.form_factors = solved.report.refine_seconds;
+    seconds.solve = solve_report.seconds - solved.report.refine_seconds;
+
+    let (lit, reconstruct_report) = match settings.reconstruct.method {
+        reconstruct::Method::Average => {
+            let t = Instant::now();
+            let values: Vec<[f64; 3]> = display
+                .elements
+                .iter()
+                .map(|e| {
+                    solved
+                        .hierarchy
+                        .locate(e.polygon, e.centroid)
+                        .map_or([0.0; 3], |id| solved.radiosity[id as usize])
+                })
+                .collect();
+            let lit = reconstruct::average(&display, &values);
+            let report = ReconstructReport {
+                vertices: lit.positions.len(),
+                triangles: lit.triangles.len(),
+                rays: 0,
+                buried_vertices: 0,
+                seconds: t.elapsed().as_secs_f64(),
+            };
+            (lit, report)
+        }
+        reconstruct::Method::Gather => reconstruct::gather_hierarchical(
+            &solved,
+            &display,
+            &visibility,
+            settings.reconstruct.shadow_rays,
+            settings.hierarchy.seed,
+            progress,
+        ),
+    };
+    seconds.reconstruct = reconstruct_report.seconds;
+
+    let (mesh, ids) = solved.hierarchy.leaf_mesh(scene);
+    let radiosity = ids
+        .iter()
+        .map(|&id| solved.radiosity[id as usize])
+        .collect();
+    let report = Report {
+        scene: scene.name.clone(),
+        polygons: scene.polygons.len(),
+        input: scene.report.clone(),
+        mesh: mesh_report,
+        visibility_backend: visibility.name().to_string(),
+        form_factors: FormFactorReport {
+            rays: solved.report.rays,
+            seconds: solved.report.refine_seconds,
+            ..Default::default()
+        },
+        hierarchy: Some(solved.report.clone()),
+        solve: solve_report.clone(),
+        reconstruct: reconstruct_report,
+        estimated_bytes,
+        peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
+        seconds,
+    };
+    Ok(Output {
+        mesh,
+        form_factors: None,
+        hierarchy: Some(solved),
+        solution: Solution {
+            radiosity,
+            report: solve_report,
+        },
+        lit,
+        report,
+    })
+}
+
+/// The dense method: a full form factor matrix and one of the matrix solvers.
+fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
     let mut seconds = StageTimes::default();
 
     // Mesh.
@@ -302,6 +443,7 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
         mesh: mesh_report,
         visibility_backend: visibility.name().to_string(),
         form_factors: ff_report,
+        hierarchy: None,
         solve: solution.report.clone(),
         reconstruct: reconstruct_report,
         estimated_bytes,
@@ -310,7 +452,8 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
     };
     Ok(Output {
         mesh,
-        form_factors,
+        form_factors: Some(form_factors),
+        hierarchy: None,
         solution,
         lit,
         report,

@@ -26,6 +26,7 @@ fn settings(element_size: f64) -> Settings {
         ..Settings::default()
     };
     s.solver.tolerance = 1e-9;
+    s.solver.method = solve::Method::GaussSeidel;
     s
 }
 
@@ -53,7 +54,7 @@ fn plate_factor(
         area += ei.area as f64;
         for (j, ej) in out.mesh.elements.iter().enumerate() {
             if is(ej, to) {
-                sum += ei.area as f64 * out.form_factors.get(i, j) as f64;
+                sum += ei.area as f64 * out.form_factors.as_ref().unwrap().get(i, j) as f64;
             }
         }
     }
@@ -123,8 +124,8 @@ fn reciprocity_holds_to_quadrature_accuracy() {
         let (mut diff, mut total, mut worst) = (0.0, 0.0, 0.0f64);
         for i in 0..a.len() {
             for j in 0..a.len() {
-                let x = a[i] * out.form_factors.get(i, j) as f64;
-                let y = a[j] * out.form_factors.get(j, i) as f64;
+                let x = a[i] * out.form_factors.as_ref().unwrap().get(i, j) as f64;
+                let y = a[j] * out.form_factors.as_ref().unwrap().get(j, i) as f64;
                 diff += (x - y).abs();
                 total += x;
                 if x > 0.0 {
@@ -145,8 +146,8 @@ fn reciprocity_holds_to_quadrature_accuracy() {
 fn row_sums_are_one_in_the_closed_cube() {
     let scene = case_scene("case3a_cube_furnace_rho0.5");
     let out = run(&scene, &settings(0.125));
-    for i in 0..out.form_factors.len() {
-        let s = out.form_factors.row_sum(i);
+    for i in 0..out.form_factors.as_ref().unwrap().len() {
+        let s = out.form_factors.as_ref().unwrap().row_sum(i);
         assert!((s - 1.0).abs() < 1e-3, "row {i} sums to {s}");
     }
     // Energy: emitted = absorbed in a closed scene.

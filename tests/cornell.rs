@@ -40,7 +40,7 @@ fn max_rel_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
 fn all_solvers_agree() {
     let scene = cornell_box();
     let out = run(&scene, &small(600));
-    let system = System::new(&out.form_factors, &out.mesh, &scene);
+    let system = System::new(out.form_factors.as_ref().unwrap(), &out.mesh, &scene);
     let solve_with = |method| {
         let settings = SolverSettings {
             method,
@@ -72,7 +72,7 @@ fn all_solvers_agree() {
 fn relighting_reuses_the_factorization() {
     let scene = cornell_box();
     let out = run(&scene, &small(500));
-    let mut system = System::new(&out.form_factors, &out.mesh, &scene);
+    let mut system = System::new(out.form_factors.as_ref().unwrap(), &out.mesh, &scene);
     let factorization = Factorization::new(&system);
     // New lighting: the light dimmed and blue, and the back wall glowing red.
     let back_wall = scene
@@ -117,7 +117,7 @@ fn results_do_not_depend_on_the_thread_count() {
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| run(&scene, &small(300)).form_factors)
+        pool.install(|| run(&scene, &small(300)).form_factors.unwrap())
     };
     let (one, three) = (solve_in(1), solve_in(3));
     for i in 0..one.len() {

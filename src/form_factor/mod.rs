@@ -18,6 +18,7 @@
 pub mod blockers;
 pub mod edges;
 pub mod kernel;
+pub mod link;
 pub mod sample;
 
 use crate::mesh::Mesh;

@@ -9,6 +9,8 @@
 //!
 //! Given a target element count instead, `h` is found by bisection on the exact count.
 
+pub mod hierarchy;
+
 use crate::scene::{MaterialId, Polygon, Scene, SurfaceId};
 use glam::{DVec3, Vec3};
 use std::collections::HashMap;

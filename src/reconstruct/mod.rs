@@ -14,10 +14,15 @@
 //! Vertices are never shared between surfaces, so nothing bleeds across surfaces, materials
 //! or creases.
 
+pub mod hierarchical;
+
+use crate::form_factor::sample::Rng;
 use crate::form_factor::{ElementGeometry, Receiver, Scratch, TransferContext, BURIED_FRACTION};
 use crate::mesh::Mesh;
 use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
+use crate::solve::hierarchical::HierarchicalSolution;
+use crate::visibility::Visibility;
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use std::collections::HashMap;
@@ -233,6 +238,51 @@ pub fn gather(
     progress: &Progress,
 ) -> (LitMesh, ReconstructReport) {
     let (geometry, radiosity) = (solution.geometry, solution.radiosity);
+    gather_with(display, progress, |v, x, normal, polygon| {
+        let material = &scene.materials[scene.polygons[polygon as usize].material as usize];
+        let points = [(x, 1.0)];
+        let receiver = Receiver {
+            points: &points,
+            normal,
+            polygon,
+        };
+        let mut scratch = Scratch::default();
+        let mut irradiance = [0.0f64; 3];
+        let (mut rays, mut seen, mut unoccluded) = (0u64, 0.0, 0.0);
+        context.for_each_source(
+            &receiver,
+            v as u64,
+            geometry,
+            seed ^ 0x6761_7468_6572,
+            &mut scratch,
+            |j, t| {
+                rays += t.rays as u64;
+                seen += t.factor;
+                unoccluded += t.unoccluded;
+                for c in 0..3 {
+                    irradiance[c] += t.factor * radiosity[j][c];
+                }
+            },
+        );
+        let exitance = material.exitance();
+        Gathered {
+            radiosity: std::array::from_fn(|c| {
+                (exitance[c] as f64 + material.reflectance[c] as f64 * irradiance[c]) as f32
+            }),
+            rays,
+            buried: seen < BURIED_FRACTION * unoccluded,
+        }
+    })
+}
+
+/// Evaluates `at(vertex, point, normal, polygon)` at every node of `display` (nudged a hair
+/// into its surface) and builds the lit mesh; buried vertices take their visible
+/// neighbours' mean.
+fn gather_with(
+    display: &Mesh,
+    progress: &Progress,
+    at: impl Fn(usize, DVec3, DVec3, u32) -> Gathered + Sync,
+) -> (LitMesh, ReconstructReport) {
     let start = Instant::now();
     let (triangles, normals) = display_topology(display);
     // Per node: a polygon it lies on and the mean centroid of its elements, used to nudge
@@ -256,46 +306,12 @@ pub fn gather(
         .map(|v| {
             let x = display.nodes[v].as_dvec3();
             let toward = centroid_sum[v] / count[v].max(1) as f64 - x;
-            let x = x + toward * 1e-2;
-            let normal = normals[v].as_dvec3();
-            let material = &scene.materials[scene.polygons[polygon[v] as usize].material as usize];
-            let points = [(x, 1.0)];
-            let receiver = Receiver {
-                points: &points,
-                normal,
-                polygon: polygon[v],
-            };
-            let mut scratch = Scratch::default();
-            let mut irradiance = [0.0f64; 3];
-            let (mut rays, mut seen, mut unoccluded) = (0u64, 0.0, 0.0);
-            context.for_each_source(
-                &receiver,
-                v as u64,
-                geometry,
-                seed ^ 0x6761_7468_6572,
-                &mut scratch,
-                |j, t| {
-                    rays += t.rays as u64;
-                    seen += t.factor;
-                    unoccluded += t.unoccluded;
-                    for c in 0..3 {
-                        irradiance[c] += t.factor * radiosity[j][c];
-                    }
-                },
-            );
-            let exitance = material.exitance();
-            let b = std::array::from_fn(|c| {
-                (exitance[c] as f64 + material.reflectance[c] as f64 * irradiance[c]) as f32
-            });
+            let g = at(v, x + toward * 1e-2, normals[v].as_dvec3(), polygon[v]);
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             if k % 64 == 0 {
                 progress.advance(Stage::Gather, k as u64);
             }
-            Gathered {
-                radiosity: b,
-                rays,
-                buried: seen < BURIED_FRACTION * unoccluded,
-            }
+            g
         })
         .collect();
     progress.finish(Stage::Gather);
@@ -342,6 +358,37 @@ pub fn gather(
         seconds: start.elapsed().as_secs_f64(),
     };
     (lit, report)
+}
+
+/// Vertex radiosity of a hierarchical solution at the nodes of `display`: each vertex
+/// gathers over the links of the patches that contain it
+/// ([`hierarchical::radiosity_at`]), so the display mesh needs no relation to the
+/// adaptive leaves and has no T-vertex cracks.
+pub fn gather_hierarchical(
+    solution: &HierarchicalSolution,
+    display: &Mesh,
+    visibility: &Visibility,
+    shadow_rays: usize,
+    seed: u64,
+    progress: &Progress,
+) -> (LitMesh, ReconstructReport) {
+    let offset = solution.ray_offset;
+    gather_with(display, progress, |v, x, normal, polygon| {
+        let mut rng = Rng::for_pair(seed ^ 0x6761_7468_6572, v as u64, 0);
+        let p = hierarchical::radiosity_at(
+            solution,
+            &hierarchical::Point { x, normal, polygon },
+            visibility,
+            shadow_rays,
+            offset,
+            &mut rng,
+        );
+        Gathered {
+            radiosity: p.radiosity.map(|b| b as f32),
+            rays: p.rays,
+            buried: p.seen < BURIED_FRACTION * p.unoccluded,
+        }
+    })
 }
 
 #[cfg(test)]

@@ -7,16 +7,19 @@ use std::path::{Path, PathBuf};
 const CORNELL_OBJ: &str = include_str!("cornell_box.obj");
 const CORNELL_MTL: &str = include_str!("cornell_box.mtl");
 
-/// Names accepted by [`builtin`].
+/// Names accepted by [`builtin`]: `room-N` takes a triangle count, with `k` or `M`.
 pub fn builtin_names() -> &'static [&'static str] {
-    &["cornell-box"]
+    &["cornell-box", "room", "room-N"]
 }
 
 /// A built-in scene by name.
 pub fn builtin(name: &str) -> Result<Scene, SceneError> {
-    match name {
-        "cornell-box" => Ok(cornell_box()),
-        _ => Err(SceneError::UnknownBuiltin(name.to_string())),
+    if name == "cornell-box" {
+        return Ok(cornell_box());
+    }
+    match super::generate::parse_room(name) {
+        Some(triangles) => Ok(super::generate::room(triangles)),
+        None => Err(SceneError::UnknownBuiltin(name.to_string())),
     }
 }
 

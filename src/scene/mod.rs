@@ -11,6 +11,7 @@
 //! and never across surfaces, so walls meeting at a corner keep their own values.
 
 mod builtin;
+pub mod generate;
 mod surfaces;
 
 pub use builtin::{builtin, builtin_names, cornell_box};

@@ -16,6 +16,7 @@
 //! factors, `A` element area.
 
 mod direct;
+pub mod hierarchical;
 mod iterative;
 mod progressive;
 
@@ -31,6 +32,9 @@ use std::time::Instant;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
+    /// Gauss-Seidel on scenes of up to [`AUTO_HIERARCHICAL_POLYGONS`] input polygons,
+    /// hierarchical above ([`Method::resolve`]).
+    Auto,
     /// Jacobi iteration: every element gathers from the previous iterate.
     Jacobi,
     /// Gauss-Seidel: elements gather in order from the latest values.
@@ -39,18 +43,23 @@ pub enum Method {
     Progressive,
     /// Direct LU factorization (kept for relighting).
     Direct,
+    /// Hierarchical radiosity with clustering: links between adaptively refined patches
+    /// and clusters instead of a dense matrix ([`hierarchical`]).
+    Hierarchical,
 }
 
 impl std::str::FromStr for Method {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
+            "auto" => Ok(Method::Auto),
             "jacobi" => Ok(Method::Jacobi),
             "gauss-seidel" => Ok(Method::GaussSeidel),
             "progressive" => Ok(Method::Progressive),
             "direct" => Ok(Method::Direct),
+            "hierarchical" => Ok(Method::Hierarchical),
             _ => Err(format!(
-                "unknown solver '{s}' (jacobi, gauss-seidel, progressive, direct)"
+                "unknown solver '{s}' (auto, hierarchical, jacobi, gauss-seidel, progressive, direct)"
             )),
         }
     }
@@ -59,11 +68,30 @@ impl std::str::FromStr for Method {
 impl std::fmt::Display for Method {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         f.write_str(match self {
+            Method::Auto => "auto",
             Method::Jacobi => "jacobi",
             Method::GaussSeidel => "gauss-seidel",
             Method::Progressive => "progressive",
             Method::Direct => "direct",
+            Method::Hierarchical => "hierarchical",
         })
+    }
+}
+
+/// Input polygons above which [`Method::Auto`] picks the hierarchical solver. Up to it the
+/// dense form factors classify blockers per polygon pair and, on small scenes such as the
+/// Cornell box, are both faster and more accurate; above it every dense pair casts rays
+/// (a 1,000-triangle room took 12 times longer dense than hierarchical; see BENCHMARKS.md).
+pub const AUTO_HIERARCHICAL_POLYGONS: usize = 128;
+
+impl Method {
+    /// The solver [`Method::Auto`] stands for on a scene of `polygons` input polygons.
+    pub fn resolve(self, polygons: usize) -> Method {
+        match self {
+            Method::Auto if polygons > AUTO_HIERARCHICAL_POLYGONS => Method::Hierarchical,
+            Method::Auto => Method::GaussSeidel,
+            m => m,
+        }
     }
 }
 
@@ -71,7 +99,7 @@ impl std::fmt::Display for Method {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
-    /// Solver. Default Gauss-Seidel.
+    /// Solver. Default auto.
     pub method: Method,
     /// Relative residual at which iteration stops. Default 1e-6.
     pub tolerance: f64,
@@ -83,7 +111,7 @@ pub struct SolverSettings {
 impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
-            method: Method::GaussSeidel,
+            method: Method::Auto,
             tolerance: 1e-6,
             max_iterations: 1000,
         }
@@ -336,19 +364,25 @@ pub fn solve(
         )));
     }
     system.check_solvable()?;
-    let (b, iterations, residual_history, ambient) = match settings.method {
+    let method = settings.method.resolve(0);
+    let (b, iterations, residual_history, ambient) = match method {
         Method::Jacobi | Method::GaussSeidel => {
-            iterative::iterate(settings.method, system, settings, progress)?
+            iterative::iterate(method, system, settings, progress)?
         }
         Method::Progressive => progressive::shoot(system, settings, progress)?,
         Method::Direct => {
             let b = Factorization::new(system).solve_channels(&system.emission);
             (b, 1, Vec::new(), [0.0; 3])
         }
+        Method::Hierarchical | Method::Auto => {
+            return Err(SolveError::Settings(
+                "the hierarchical solver builds its own links: use hierarchical::solve".into(),
+            ))
+        }
     };
     let residual = system.residual(&b);
     let report = SolveReport {
-        method: settings.method,
+        method,
         iterations,
         residual_history,
         residual,

@@ -1,0 +1,290 @@
+//! Links: the transfer between two nodes of the hierarchy that hierarchical radiosity
+//! gathers over, `H_R += c_RS * B_S`, with its error estimate.
+//!
+//! Between two patches the coupling is the form factor from the receiver to the source,
+//! `F_RS ≈ F(x_R -> S) * V_RS`, with the closed-form point-to-polygon kernel averaged over
+//! the receiver's centroid and corners and `V_RS` the fraction of shadow rays between random points of the two that
+//! arrive. The kernel's spread over the receiver's corners bounds how far the receiver's
+//! irradiance varies over it.
+//!
+//! Where a cluster takes part, surfaces are far enough apart to be treated as points: the
+//! irradiance at a patch of normal `n` from a cluster `S` in direction `w` at distance `d` is
+//! `I_S(w) (n . -w) / d^2`, with `pi I_S(w) = sum_k B_k A_k max(0, n_k . w)` bounded by the
+//! six-axis weights of [`crate::mesh::hierarchy`]. The transfer is bounded with the
+//! distance between the nodes' bounding spheres and directions widened by their angular
+//! size, so a cluster link is only accepted where the whole power it could carry is small.
+
+use super::kernel;
+use super::sample::{self, Rng};
+use crate::mesh::hierarchy::{axis_weights, Hierarchy, NodeId};
+use crate::visibility::Visibility;
+use glam::{DVec3, Vec3};
+use std::f64::consts::PI;
+
+/// Visibility not estimated yet (the link carried no power when it was made).
+pub const UNKNOWN: f32 = f32::NAN;
+
+/// A link: the receiver gathers from the source.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Link {
+    /// Receiving node.
+    pub receiver: NodeId,
+    /// Source node.
+    pub source: NodeId,
+    /// Coupling without visibility: the form factor `F(x_R -> S)` between patches; for
+    /// cluster links the geometric factor described in the module documentation.
+    pub factor: f32,
+    /// Fraction of shadow rays that arrived, or [`UNKNOWN`].
+    pub visibility: f32,
+    /// Patches: receiver area times the kernel's spread over the receiver, m^2.
+    pub spread: f32,
+}
+
+impl Link {
+    /// The coupling with visibility (0 while visibility is unknown).
+    pub fn coupling(&self) -> f32 {
+        if self.visibility.is_nan() {
+            0.0
+        } else {
+            self.factor * self.visibility
+        }
+    }
+}
+
+/// The kernel between two patches: the factor averaged over the receiver and its spread.
+#[derive(Clone, Copy, Debug)]
+pub struct PatchEstimate {
+    /// `F(x -> S)` averaged over the receiver: the mean of the centroid's value and the
+    /// corners' mean (midpoint and trapezoid rules, whose errors have opposite signs for
+    /// the convex rise of the kernel toward a shared edge).
+    pub factor: f64,
+    /// Largest minus smallest `F(x -> S)` over the receiver's centroid and corners.
+    pub spread: f64,
+}
+
+/// Kernel values between two patches (see [`PatchEstimate`]).
+pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
+    let (rn, sn) = (h.node(r), h.node(s));
+    let (rc, rl) = rn.corners_f64();
+    let (sc, sl) = sn.corners_f64();
+    let (rnorm, snorm) = (rn.normal.as_dvec3(), sn.normal.as_dvec3());
+    let factor = kernel::point_to_polygon(rn.centre.as_dvec3(), rnorm, &sc[..sl], snorm);
+
+    let (mut lo, mut hi, mut corners) = (factor, factor, 0.0);
+    let centre = rn.centre.as_dvec3();
+    for &p in &rc[..rl] {
+        // A hair inside the corner: a corner on the source's plane (where a block stands on
+        // the floor) sees nothing of it, while every point just inside sees half the sky.
+        let p = p + (centre - p) * 1e-2;
+        let f = kernel::point_to_polygon(p, rnorm, &sc[..sl], snorm);
+        lo = lo.min(f);
+        hi = hi.max(f);
+        corners += f / rl as f64;
+    }
+    PatchEstimate {
+        factor: 0.5 * (factor + corners),
+        spread: hi - lo,
+    }
+}
+
+/// Geometry of a link between a cluster and another node, from their centres.
+#[derive(Clone, Copy, Debug)]
+pub struct PointCoupling {
+    /// Unit direction from the receiver's centre to the source's, `u`.
+    pub direction: Vec3,
+    /// Distance between the centres, m.
+    pub distance: f64,
+    /// Distance between the bounding spheres, m (not positive when they overlap).
+    pub gap: f64,
+    /// Half-width of the cone of directions between the two spheres, as a sine.
+    pub spread: f32,
+}
+
+/// Centre-to-centre geometry between `r` and `s`.
+pub fn point_coupling(h: &Hierarchy, r: NodeId, s: NodeId) -> PointCoupling {
+    let (rn, sn) = (h.node(r), h.node(s));
+    let u = (sn.centre - rn.centre).as_dvec3();
+    let distance = u.length();
+    let radii = (rn.radius + sn.radius) as f64;
+    PointCoupling {
+        direction: if distance > 0.0 {
+            (u / distance).as_vec3()
+        } else {
+            Vec3::Z
+        },
+        distance,
+        gap: distance - radii,
+        spread: if distance > 0.0 {
+            (radii / distance).min(1.0) as f32
+        } else {
+            1.0
+        },
+    }
+}
+
+/// Six-axis weights of every direction within `spread` (a sine) of `w`: an upper bound of
+/// [`axis_weights`] over that cone.
+pub fn widened_weights(w: Vec3, spread: f32) -> [f32; 6] {
+    axis_weights(w).map(|x| (x + spread).min(1.0))
+}
+
+/// Area of node `id` projected along its direction toward `w` (the centre direction), m^2:
+/// `A max(0, n . w)` for a patch, the six-axis bound for a cluster. `weights` are the
+/// node's axis weights for `w` (possibly widened).
+pub fn projected_area(h: &Hierarchy, id: NodeId, w: Vec3, weights: &[f32; 6]) -> f32 {
+    let n = h.node(id);
+    if n.is_patch() {
+        n.area * n.normal.dot(w).max(0.0)
+    } else {
+        let p = &h.clusters[n.children as usize].projected;
+        (0..6).map(|k| weights[k] * p[k]).sum()
+    }
+}
+
+/// The geometric factor of a link that involves a cluster, to be multiplied by the source's
+/// radiosity (patch source) or its six-axis power (cluster source) in the gather:
+///
+/// - patch receiver, cluster source: `max(0, n_R . u) / (pi d^2)`;
+/// - cluster receiver, patch source: `A_S max(0, -n_S . u) / (pi d^2)`;
+/// - two clusters: `1 / (pi d^2)`.
+pub fn cluster_factor(h: &Hierarchy, r: NodeId, s: NodeId, g: &PointCoupling) -> f64 {
+    let (rn, sn) = (h.node(r), h.node(s));
+    let inv = 1.0 / (PI * g.distance * g.distance);
+    let mut f = inv;
+    if rn.is_patch() {
+        f *= rn.normal.dot(g.direction).max(0.0) as f64;
+    }
+    if sn.is_patch() {
+        f *= (sn.area * (-sn.normal.dot(g.direction)).max(0.0)) as f64;
+    }
+    f
+}
+
+/// A random point on a node's surfaces (area-uniform) and the normal there.
+pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) {
+    let mut n = h.node(id);
+    if !n.is_patch() {
+        let roots = &h.clusters[n.children as usize].roots;
+        let (lo, hi) = (
+            h.area_prefix[roots.start as usize],
+            h.area_prefix[roots.end as usize],
+        );
+        let target = lo + rng.next_f64() * (hi - lo);
+        // The last root whose running area starts at or below the target.
+        let slice = &h.area_prefix[roots.start as usize + 1..roots.end as usize];
+        let k = roots.start as usize + slice.partition_point(|&a| a <= target);
+        n = h.node(h.order[k.min(roots.end as usize - 1)]);
+    }
+    let (c, len) = n.corners_f64();
+    let p = sample::map_to_element(&c[..len], rng.next_f64(), rng.next_f64());
+    (p, n.normal.as_dvec3())
+}
+
+/// Fraction of `rays` shadow rays between random points of `r` and `s` that arrive. Ray
+/// ends on patches are stratified; only pairs of points in front of both patch ends count
+/// (the kernel has already cut the rest away). Ends are lifted by `offset` off their
+/// surfaces, toward the other end.
+pub fn visibility(
+    h: &Hierarchy,
+    r: NodeId,
+    s: NodeId,
+    rays: usize,
+    rng: &mut Rng,
+    visibility: &Visibility,
+    offset: f64,
+) -> (f32, u32) {
+    let mut ends: [Vec<DVec3>; 2] = [Vec::new(), Vec::new()];
+    for (k, id) in [r, s].into_iter().enumerate() {
+        let n = h.node(id);
+        if n.is_patch() {
+            let (c, len) = n.corners_f64();
+            sample::stratified_points(&c[..len], rays, rng, &mut ends[k]);
+        }
+    }
+    let (mut cast, mut arrived) = (0u32, 0u32);
+    for q in 0..rays {
+        let end = |k: usize, id: NodeId, rng: &mut Rng| {
+            let n = h.node(id);
+            if n.is_patch() {
+                (ends[k][q], n.normal.as_dvec3(), true)
+            } else {
+                let (p, normal) = sample_point(h, id, rng);
+                (p, normal, false)
+            }
+        };
+        let (x, nx, x_patch) = end(0, r, rng);
+        let (y, ny, y_patch) = end(1, s, rng);
+        let d = y - x;
+        let (fx, fy) = (d.dot(nx), -d.dot(ny));
+        if (x_patch && fx <= 0.0) || (y_patch && fy <= 0.0) {
+            continue;
+        }
+        let from = x + nx * offset * fx.signum();
+        let to = y + ny * offset * fy.signum();
+        cast += 1;
+        if !visibility.occluded(from.as_vec3(), to.as_vec3()) {
+            arrived += 1;
+        }
+    }
+    if cast == 0 {
+        // Every pair fell behind one end: a sliver the kernel barely sees; leave it open.
+        return (1.0, 0);
+    }
+    (arrived as f32 / cast as f32, cast)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn patch_estimate_matches_the_kernel_and_spreads_vanish_far_away() {
+        // Two unit squares facing each other at distance 1, then at distance 20.
+        for (z, spread_below) in [(1.0f32, 1.0), (20.0, 4e-3)] {
+            let mut b = crate::scene::SceneBuilder::new("pair");
+            let m = b.material(crate::scene::Material {
+                name: "m".into(),
+                reflectance: [0.5; 3],
+                emission: [1.0; 3],
+            });
+            b.face(
+                "a",
+                vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+                m,
+            );
+            b.face(
+                "b",
+                vec![
+                    Vec3::new(0.0, 0.0, z),
+                    Vec3::new(0.0, 1.0, z),
+                    Vec3::new(1.0, 1.0, z),
+                    Vec3::new(1.0, 0.0, z),
+                ],
+                m,
+            );
+            let scene = b.build().unwrap();
+            let h = Hierarchy::new(&scene);
+            let e = patch_estimate(&h, 0, 1);
+            if z == 1.0 {
+                // Howell's plate-to-plate factor 0.19982: the centre's point value alone
+                // (0.23946) is 20 % off, the mixed rule within 6 %.
+                assert!((e.factor - 0.19982).abs() < 0.012, "{}", e.factor);
+                // Corner value 0.1385, centre 0.2395: the spread is about their difference.
+                assert!(
+                    (e.spread - (0.23945647 - 0.138531606)).abs() < 5e-3,
+                    "{}",
+                    e.spread
+                );
+            } else {
+                // Far apart: the point-to-point kernel 1 / (pi d^2).
+                let far = 1.0 / (PI * 400.0);
+                assert!((e.factor - far).abs() < 3e-3 * far, "{} vs {far}", e.factor);
+                let g = point_coupling(&h, 0, 1);
+                let c = cluster_factor(&h, 0, 1, &g);
+                // Patch-patch through the point formula: A_S cos cos / (pi d^2).
+                assert!((c - far).abs() < 1e-3 * far, "{c} vs {far}");
+            }
+            assert!(e.spread < spread_below * e.factor, "{} vs {}", e.spread, e.factor);
+        }
+    }
+}

@@ -1,0 +1,546 @@
+//! Hierarchy: the node tree hierarchical radiosity links between.
+//!
+//! Two kinds of nodes:
+//!
+//! - **Patches**: a quadtree over each input polygon. A root is the polygon itself (quads and
+//!   triangles; larger convex polygons are first split into a fan of triangles); a patch
+//!   subdivides lazily into four: a quad at its edge midpoints and centre, a triangle at its
+//!   edge midpoints.
+//! - **Clusters**: a binary volume hierarchy over the patch roots (median split of the
+//!   centroids along the longest axis), so that linking starts from one root and is not
+//!   quadratic in the number of input polygons. A cluster keeps its area projected along
+//!   the six axis directions, `P(±a) = sum_k A_k max(0, ±n_k . a)`, from which the projected
+//!   area along any unit `w` is bounded by `P(w) <= sum_a |w_a| P(sign(w_a) a)` (exact for
+//!   axis-aligned patches).
+//!
+//! Patch roots are numbered first, clusters next, subdivisions after, so a patch root's id
+//! is its index in [`Hierarchy::roots_of`] order.
+
+use crate::scene::{MaterialId, Scene};
+use glam::{DVec3, Vec3};
+use std::ops::Range;
+
+/// Index of a node in [`Hierarchy::nodes`].
+pub type NodeId = u32;
+
+/// Marks a missing node (no parent, no children).
+pub const NO_NODE: NodeId = u32::MAX;
+
+/// What a node is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// A quadtree node on one input polygon.
+    Patch,
+    /// A group of patch roots.
+    Cluster,
+}
+
+/// A node of the hierarchy.
+#[derive(Clone, Debug)]
+pub struct Node {
+    /// Patch or cluster.
+    pub kind: Kind,
+    /// Parent, or [`NO_NODE`] for the top.
+    pub parent: NodeId,
+    /// Patches: first of four contiguous children; clusters: index into
+    /// [`Hierarchy::clusters`]. [`NO_NODE`] for an unsplit patch.
+    pub children: u32,
+    /// Patch corners (3 or 4 used), counter-clockwise seen from the front.
+    pub corners: [Vec3; 4],
+    /// Number of corners (0 for clusters).
+    pub len: u8,
+    /// Subdivision depth below the patch root (0 for roots and clusters).
+    pub depth: u8,
+    /// Patches: input polygon.
+    pub polygon: u32,
+    /// Patches: material.
+    pub material: MaterialId,
+    /// Patches: unit front normal.
+    pub normal: Vec3,
+    /// Centroid (patches) or box centre (clusters), m.
+    pub centre: Vec3,
+    /// Radius of a sphere about `centre` that holds the node, m.
+    pub radius: f32,
+    /// Area of the node's surfaces, m^2.
+    pub area: f32,
+}
+
+impl Node {
+    /// Whether the node is a patch.
+    pub fn is_patch(&self) -> bool {
+        self.kind == Kind::Patch
+    }
+
+    /// Patch corners in double precision.
+    pub fn corners_f64(&self) -> ([DVec3; 4], usize) {
+        let mut c = [DVec3::ZERO; 4];
+        for k in 0..self.len as usize {
+            c[k] = self.corners[k].as_dvec3();
+        }
+        (c, self.len as usize)
+    }
+}
+
+/// What a cluster holds.
+#[derive(Clone, Debug)]
+pub struct Cluster {
+    /// The two children (patch roots or clusters).
+    pub children: [NodeId; 2],
+    /// The patch roots below, as a range of [`Hierarchy::order`].
+    pub roots: Range<u32>,
+    /// Area projected along +x, -x, +y, -y, +z, -z, m^2.
+    pub projected: [f32; 6],
+    /// Largest reflectance of any patch below, per channel.
+    pub max_reflectance: [f32; 3],
+    /// Bounding box.
+    pub lo: Vec3,
+    /// Bounding box.
+    pub hi: Vec3,
+}
+
+/// The node tree of a scene.
+#[derive(Clone, Debug)]
+pub struct Hierarchy {
+    /// Every node; grows as patches subdivide.
+    pub nodes: Vec<Node>,
+    /// Cluster data, indexed by a cluster node's `children`.
+    pub clusters: Vec<Cluster>,
+    /// The top node.
+    pub top: NodeId,
+    /// Patch roots in cluster order: every cluster's roots are contiguous here.
+    pub order: Vec<NodeId>,
+    /// Running area of `order`, for area-weighted sampling of a cluster's surfaces.
+    pub area_prefix: Vec<f64>,
+    /// Patch roots of each input polygon: `root_start[p]..root_start[p + 1]`.
+    root_start: Vec<u32>,
+}
+
+/// Six-direction weights of a unit vector: `w[2a] = max(0, w_a)`, `w[2a + 1] = max(0, -w_a)`.
+pub fn axis_weights(w: Vec3) -> [f32; 6] {
+    [
+        w.x.max(0.0),
+        (-w.x).max(0.0),
+        w.y.max(0.0),
+        (-w.y).max(0.0),
+        w.z.max(0.0),
+        (-w.z).max(0.0),
+    ]
+}
+
+/// Area of a planar polygon, m^2.
+fn area_of(corners: &[Vec3]) -> f32 {
+    0.5 * crate::scene::newell(corners).length()
+}
+
+fn centroid_of(corners: &[Vec3]) -> Vec3 {
+    let c: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
+    super::polygon_centroid(&c).as_vec3()
+}
+
+impl Hierarchy {
+    /// Patch roots for every polygon and the cluster tree above them.
+    pub fn new(scene: &Scene) -> Self {
+        let mut nodes = Vec::new();
+        let mut root_start = Vec::with_capacity(scene.polygons.len() + 1);
+        for (index, p) in scene.polygons.iter().enumerate() {
+            root_start.push(nodes.len() as u32);
+            let v = &p.vertices;
+            let pieces: Vec<Vec<Vec3>> = if v.len() <= 4 {
+                vec![v.clone()]
+            } else {
+                (1..v.len() - 1)
+                    .map(|k| vec![v[0], v[k], v[k + 1]])
+                    .collect()
+            };
+            for piece in pieces {
+                let mut corners = [Vec3::ZERO; 4];
+                corners[..piece.len()].copy_from_slice(&piece);
+                nodes.push(Hierarchy::patch(
+                    corners,
+                    piece.len(),
+                    index as u32,
+                    p.material,
+                    p.normal(),
+                    NO_NODE,
+                    0,
+                ));
+            }
+        }
+        root_start.push(nodes.len() as u32);
+        let mut h = Hierarchy {
+            nodes,
+            clusters: Vec::new(),
+            top: NO_NODE,
+            order: Vec::new(),
+            area_prefix: Vec::new(),
+            root_start,
+        };
+        let mut order: Vec<NodeId> = (0..h.nodes.len() as u32).collect();
+        if !order.is_empty() {
+            let count = order.len();
+            h.top = h.build_clusters(scene, &mut order, 0, count);
+        }
+        let mut sum = 0.0;
+        h.area_prefix.push(0.0);
+        for &r in &order {
+            sum += h.nodes[r as usize].area as f64;
+            h.area_prefix.push(sum);
+        }
+        h.order = order;
+        h
+    }
+
+    fn patch(
+        corners: [Vec3; 4],
+        len: usize,
+        polygon: u32,
+        material: MaterialId,
+        normal: Vec3,
+        parent: NodeId,
+        depth: u8,
+    ) -> Node {
+        let used = &corners[..len];
+        let centre = centroid_of(used);
+        let radius = used.iter().map(|c| c.distance(centre)).fold(0.0, f32::max);
+        Node {
+            kind: Kind::Patch,
+            parent,
+            children: NO_NODE,
+            corners,
+            len: len as u8,
+            depth,
+            polygon,
+            material,
+            normal,
+            centre,
+            radius,
+            area: area_of(used),
+        }
+    }
+
+    /// Builds the clusters over `order[start..end]` (reordering it); returns the subtree's
+    /// top node.
+    fn build_clusters(
+        &mut self,
+        scene: &Scene,
+        order: &mut [NodeId],
+        start: usize,
+        end: usize,
+    ) -> NodeId {
+        if end - start == 1 {
+            return order[start];
+        }
+        let (mut clo, mut chi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for &r in &order[start..end] {
+            let c = self.nodes[r as usize].centre;
+            clo = clo.min(c);
+            chi = chi.max(c);
+        }
+        let extent = chi - clo;
+        let axis = if extent.x >= extent.y && extent.x >= extent.z {
+            0
+        } else if extent.y >= extent.z {
+            1
+        } else {
+            2
+        };
+        let mid = (start + end) / 2;
+        {
+            let nodes = &self.nodes;
+            order[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
+                let (a, b) = (
+                    nodes[a as usize].centre[axis],
+                    nodes[b as usize].centre[axis],
+                );
+                a.total_cmp(&b)
+            });
+        }
+        let left = self.build_clusters(scene, order, start, mid);
+        let right = self.build_clusters(scene, order, mid, end);
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        let mut projected = [0.0f32; 6];
+        let mut max_reflectance = [0.0f32; 3];
+        let mut area = 0.0;
+        for child in [left, right] {
+            let n = &self.nodes[child as usize];
+            area += n.area;
+            if n.is_patch() {
+                for c in &n.corners[..n.len as usize] {
+                    lo = lo.min(*c);
+                    hi = hi.max(*c);
+                }
+                for (p, w) in projected.iter_mut().zip(axis_weights(n.normal)) {
+                    *p += n.area * w;
+                }
+                let rho = scene.materials[n.material as usize].reflectance;
+                for c in 0..3 {
+                    max_reflectance[c] = max_reflectance[c].max(rho[c]);
+                }
+            } else {
+                let c = &self.clusters[n.children as usize];
+                lo = lo.min(c.lo);
+                hi = hi.max(c.hi);
+                for k in 0..6 {
+                    projected[k] += c.projected[k];
+                }
+                for k in 0..3 {
+                    max_reflectance[k] = max_reflectance[k].max(c.max_reflectance[k]);
+                }
+            }
+        }
+        let centre = (lo + hi) / 2.0;
+        let id = self.nodes.len() as NodeId;
+        self.clusters.push(Cluster {
+            children: [left, right],
+            roots: start as u32..end as u32,
+            projected,
+            max_reflectance,
+            lo,
+            hi,
+        });
+        self.nodes.push(Node {
+            kind: Kind::Cluster,
+            parent: NO_NODE,
+            children: (self.clusters.len() - 1) as u32,
+            corners: [Vec3::ZERO; 4],
+            len: 0,
+            depth: 0,
+            polygon: 0,
+            material: 0,
+            normal: Vec3::ZERO,
+            centre,
+            radius: (hi - lo).length() / 2.0,
+            area,
+        });
+        self.nodes[left as usize].parent = id;
+        self.nodes[right as usize].parent = id;
+        id
+    }
+
+    /// A node.
+    pub fn node(&self, id: NodeId) -> &Node {
+        &self.nodes[id as usize]
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Whether there are no nodes.
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// Children of a node (empty for an unsplit patch).
+    pub fn children(&self, id: NodeId) -> Children {
+        let n = &self.nodes[id as usize];
+        match n.kind {
+            Kind::Cluster => Children::Two(self.clusters[n.children as usize].children, 0),
+            Kind::Patch if n.children == NO_NODE => Children::Range(0..0),
+            Kind::Patch => Children::Range(n.children..n.children + 4),
+        }
+    }
+
+    /// Whether a node has children.
+    pub fn has_children(&self, id: NodeId) -> bool {
+        let n = &self.nodes[id as usize];
+        n.kind == Kind::Cluster || n.children != NO_NODE
+    }
+
+    /// Patch roots of input polygon `p`.
+    pub fn roots_of(&self, p: u32) -> Range<u32> {
+        self.root_start[p as usize]..self.root_start[p as usize + 1]
+    }
+
+    /// Number of patch roots.
+    pub fn root_count(&self) -> usize {
+        self.order.len()
+    }
+
+    /// Splits an unsplit patch into four; returns the first child.
+    pub fn subdivide(&mut self, id: NodeId) -> NodeId {
+        let n = &self.nodes[id as usize];
+        debug_assert!(n.is_patch() && n.children == NO_NODE);
+        let c = n.corners;
+        let (polygon, material, normal, depth) = (n.polygon, n.material, n.normal, n.depth + 1);
+        let mid = |a: usize, b: usize| (c[a] + c[b]) / 2.0;
+        let pieces: Vec<([Vec3; 4], usize)> = if n.len == 4 {
+            let m = (c[0] + c[1] + c[2] + c[3]) / 4.0;
+            let (ab, bc, cd, da) = (mid(0, 1), mid(1, 2), mid(2, 3), mid(3, 0));
+            vec![
+                ([c[0], ab, m, da], 4),
+                ([ab, c[1], bc, m], 4),
+                ([m, bc, c[2], cd], 4),
+                ([da, m, cd, c[3]], 4),
+            ]
+        } else {
+            let (ab, bc, ca) = (mid(0, 1), mid(1, 2), mid(2, 0));
+            let z = Vec3::ZERO;
+            vec![
+                ([c[0], ab, ca, z], 3),
+                ([ab, c[1], bc, z], 3),
+                ([ca, bc, c[2], z], 3),
+                ([ab, bc, ca, z], 3),
+            ]
+        };
+        let first = self.nodes.len() as NodeId;
+        for (corners, len) in pieces {
+            self.nodes.push(Hierarchy::patch(
+                corners, len, polygon, material, normal, id, depth,
+            ));
+        }
+        self.nodes[id as usize].children = first;
+        first
+    }
+
+    /// The deepest patch on input polygon `p` that contains the point `x` (which should
+    /// lie on the polygon), or `None` when no root of `p` contains it.
+    pub fn locate(&self, p: u32, x: Vec3) -> Option<NodeId> {
+        let best = |ids: &mut dyn Iterator<Item = NodeId>| {
+            ids.map(|id| (id, self.inside_margin(id, x)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+        };
+        let (mut id, margin) = best(&mut self.roots_of(p))?;
+        // Points a little outside (rounding) still belong to the nearest root.
+        let node = &self.nodes[id as usize];
+        if margin < -1e-3 * node.radius.max(1e-9) {
+            return None;
+        }
+        while let Children::Range(r) = self.children(id) {
+            if r.is_empty() {
+                break;
+            }
+            id = best(&mut r.clone())?.0;
+        }
+        Some(id)
+    }
+
+    /// Smallest signed distance from `x` to the patch's edges, inward positive.
+    fn inside_margin(&self, id: NodeId, x: Vec3) -> f32 {
+        let n = &self.nodes[id as usize];
+        let len = n.len as usize;
+        (0..len)
+            .map(|k| {
+                let (a, b) = (n.corners[k], n.corners[(k + 1) % len]);
+                let inward = n.normal.cross(b - a).normalize_or_zero();
+                (x - a).dot(inward)
+            })
+            .fold(f32::INFINITY, f32::min)
+    }
+
+    /// Number of leaves (unsplit patches).
+    pub fn leaf_count(&self) -> usize {
+        self.nodes
+            .iter()
+            .filter(|n| n.is_patch() && n.children == NO_NODE)
+            .count()
+    }
+
+    /// The unsplit patches as a mesh of elements, in node order (corners not shared between
+    /// leaves: neighbouring leaves may be split differently).
+    pub fn leaf_mesh(&self, scene: &Scene) -> (super::Mesh, Vec<NodeId>) {
+        let mut mesh = super::Mesh::default();
+        let mut ids = Vec::new();
+        for (id, n) in self.nodes.iter().enumerate() {
+            if !(n.is_patch() && n.children == NO_NODE) {
+                continue;
+            }
+            let surface = scene.polygons[n.polygon as usize].surface;
+            let mut nodes = [super::NO_NODE; 4];
+            for k in 0..n.len as usize {
+                nodes[k] = mesh.nodes.len() as u32;
+                mesh.nodes.push(n.corners[k]);
+                mesh.node_surface.push(surface);
+            }
+            mesh.elements.push(super::Element {
+                nodes,
+                polygon: n.polygon,
+                surface,
+                material: n.material,
+                area: n.area,
+                normal: n.normal,
+                centroid: n.centre,
+            });
+            ids.push(id as NodeId);
+        }
+        (mesh, ids)
+    }
+
+    /// Bytes the nodes take.
+    pub fn bytes(&self) -> u64 {
+        (self.nodes.capacity() * std::mem::size_of::<Node>()
+            + self.clusters.capacity() * std::mem::size_of::<Cluster>()
+            + self.order.capacity() * 4
+            + self.area_prefix.capacity() * 8) as u64
+    }
+}
+
+/// Children of a node.
+pub enum Children {
+    /// A cluster's two children (and the next to yield).
+    Two([NodeId; 2], usize),
+    /// A patch's four contiguous children, or none.
+    Range(Range<u32>),
+}
+
+impl Iterator for Children {
+    type Item = NodeId;
+    fn next(&mut self) -> Option<NodeId> {
+        match self {
+            Children::Two(ids, k) => {
+                let out = ids.get(*k).copied();
+                *k += 1;
+                out
+            }
+            Children::Range(r) => r.next(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clusters_cover_every_root_once_and_areas_add_up() {
+        let scene = crate::scene::cornell_box();
+        let h = Hierarchy::new(&scene);
+        assert_eq!(h.root_count(), scene.polygons.len());
+        // A binary tree over R roots has R - 1 clusters.
+        assert_eq!(h.clusters.len(), h.root_count() - 1);
+        let top = h.node(h.top);
+        assert!((top.area as f64 - scene.total_area()).abs() < 1e-4 * scene.total_area());
+        let c = &h.clusters[top.children as usize];
+        assert_eq!(c.roots, 0..h.root_count() as u32);
+        let mut sorted = h.order.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..h.root_count() as u32).collect::<Vec<_>>());
+        // Projected areas: the red and green walls face each other, and the blocks' sides
+        // cancel, so as much area faces +x as -x.
+        assert!((c.projected[0] - c.projected[1]).abs() < 0.05 * c.projected[0]);
+    }
+
+    #[test]
+    fn subdivision_tiles_the_parent_and_location_finds_the_leaf() {
+        let scene = crate::scene::cornell_box();
+        let mut h = Hierarchy::new(&scene);
+        for root in [0u32, 1] {
+            let first = h.subdivide(root);
+            let parent = h.node(root).clone();
+            let sum: f32 = (first..first + 4).map(|c| h.node(c).area).sum();
+            assert!((sum - parent.area).abs() < 1e-5 * parent.area);
+            for c in first..first + 4 {
+                assert_eq!(h.node(c).parent, root);
+                assert!(h.node(c).normal.dot(parent.normal) > 0.999);
+            }
+            h.subdivide(first + 2);
+            // The centroid of a grandchild locates to it.
+            let target = h.node(first + 2).children + 1;
+            let x = h.node(target).centre;
+            assert_eq!(h.locate(parent.polygon, x), Some(target));
+        }
+        // A point far off the polygon is not located.
+        assert_eq!(h.locate(0, Vec3::splat(10.0)), None);
+    }
+}

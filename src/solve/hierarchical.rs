@@ -1,0 +1,913 @@
+//! Hierarchical radiosity (Hanrahan, Salzman and Aupperle 1991) with clustering (Smits, Arvo
+//! and Greenberg 1994; Sillion 1995).
+//!
+//! The radiosity equation is solved on the nodes of a [`Hierarchy`]: every node gathers
+//! irradiance over its links, `H_R = sum_links c_RS B_S`, a push carries each node's
+//! irradiance down to the leaves (`H_leaf = sum over the node and its ancestors`), where
+//! `B = E + rho H`, and a pull carries radiosity back up as area averages (clusters keep
+//! their power along the six axes). Links are made by refinement from the top cluster's link
+//! to itself: a link is kept where the power it could misplace is below
+//! `eps = link_tolerance * emitted power`, else the receiver or the source is split:
+//!
+//! - patch to patch: `rho_R B_S A_R dF_R` (the kernel's spread over the receiver),
+//!   `rho_R dB_S A_S dF_S` (the source's own variation seen through the reverse kernel) and,
+//!   where shadow rays find the pair partly visible, `rho_R B_S A_R F_RS`, so that shadow
+//!   boundaries get small patches and open regions stay coarse;
+//! - with a cluster: the largest power the pair could carry, bounded with the gap between the
+//!   bounding spheres.
+//!
+//! Refinement depends on B, so passes alternate: refine with the current B, solve, and
+//! refine again until no link changes.
+
+use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
+use crate::form_factor::link::{self, Link, UNKNOWN};
+use crate::form_factor::sample::Rng;
+use crate::form_factor::{kernel, BURIED_FRACTION};
+use crate::mesh::hierarchy::{axis_weights, Hierarchy, Kind, NodeId, NO_NODE};
+use crate::progress::{Progress, Stage};
+use crate::scene::Scene;
+use crate::visibility::Visibility;
+use std::f64::consts::PI;
+use std::time::Instant;
+
+/// Deepest quadtree level below an input polygon.
+const MAX_DEPTH: u8 = 20;
+
+/// Settings of the hierarchical solver.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HierarchicalSettings {
+    /// Tolerance of a link's error: its radiosity error relative to the receiver's, weighted by the square root of the receiver's share of the area. Default 3e-3.
+    pub link_tolerance: f64,
+    /// Smallest patch edge, as a fraction of the scene's bounding-box diagonal. Default 1/200.
+    pub min_edge: f64,
+    /// Shadow rays per link. Default 4.
+    pub shadow_rays: usize,
+    /// Most refinement passes. Default 8.
+    pub max_passes: usize,
+    /// Seed of the shadow-ray sampling. Default 1.
+    pub seed: u64,
+}
+
+impl Default for HierarchicalSettings {
+    fn default() -> Self {
+        HierarchicalSettings {
+            link_tolerance: 3e-3,
+            min_edge: 1.0 / 200.0,
+            shadow_rays: 4,
+            max_passes: 8,
+            seed: 1,
+        }
+    }
+}
+
+/// What the hierarchical solver built.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct HierarchyReport {
+    /// Nodes (clusters and patches).
+    pub nodes: usize,
+    /// Clusters.
+    pub clusters: usize,
+    /// Unsplit patches.
+    pub leaves: usize,
+    /// Links.
+    pub links: usize,
+    /// Links with a cluster at one end or both.
+    pub cluster_links: usize,
+    /// Shadow rays cast while linking.
+    pub rays: u64,
+    /// Refinement passes.
+    pub passes: usize,
+    /// Bytes of nodes, links and per-node solution.
+    pub bytes: u64,
+    /// Time spent refining links (rays included), s.
+    pub refine_seconds: f64,
+}
+
+/// A solved hierarchy: evaluates the radiosity anywhere on the scene's surfaces.
+pub struct HierarchicalSolution {
+    /// The nodes.
+    pub hierarchy: Hierarchy,
+    /// Links, sorted by receiver.
+    pub links: Vec<Link>,
+    /// Links of node `i`: `links[link_start[i]..link_start[i + 1]]`.
+    link_start: Vec<u32>,
+    /// Radiosity of every patch node (area average for inner nodes), W/m^2.
+    pub radiosity: Vec<[f64; 3]>,
+    /// Clusters' power along the six axes, `sum B A max(0, ±n_a)`, W.
+    cluster_power: Vec<[[f64; 3]; 6]>,
+    /// Irradiance each patch root receives through the clusters above it, W/m^2.
+    from_clusters: Vec<[f64; 3]>,
+    /// Reflectance and exitance by material.
+    reflectance: Vec<[f64; 3]>,
+    exitance: Vec<[f64; 3]>,
+    /// Distance shadow-ray ends are lifted off their surfaces, m.
+    pub ray_offset: f64,
+    /// What was done.
+    pub report: HierarchyReport,
+}
+
+/// The solver's working state.
+struct Solver<'a> {
+    h: Hierarchy,
+    visibility: &'a Visibility,
+    settings: &'a HierarchicalSettings,
+    offset: f64,
+    /// Mean emitted radiosity `B_ref = emitted power / A_total`, W/m^2.
+    b_ref: f64,
+    /// Total area, m^2.
+    total_area: f64,
+    min_area: f32,
+    reflectance: Vec<[f64; 3]>,
+    exitance: Vec<[f64; 3]>,
+    /// Per node: radiosity (patches).
+    b: Vec<[f64; 3]>,
+    /// Per cluster: power along the six axes.
+    power: Vec<[[f64; 3]; 6]>,
+    /// Per node: irradiance gathered over its own links (patches).
+    gathered: Vec<[f64; 3]>,
+    /// Per cluster: irradiance gathered over its links, binned along the six axes by
+    /// incoming direction.
+    binned: Vec<[[f64; 3]; 6]>,
+    /// Per node: total irradiance, ancestors included (patches).
+    total: Vec<[f64; 3]>,
+    /// Per patch root: the part of `total` that came through clusters.
+    from_clusters: Vec<[f64; 3]>,
+    /// Per node: area that sees the scene, m^2 (0 for leaves buried under an object
+    /// standing on their surface), the weight of the pull.
+    visible: Vec<f32>,
+    rays: u64,
+}
+
+/// A link to consider: new, or one from the previous pass to check again.
+enum Candidate {
+    New(NodeId, NodeId),
+    Existing(Link),
+}
+
+fn max3(v: [f64; 3]) -> f64 {
+    v[0].max(v[1]).max(v[2])
+}
+
+fn add_scaled(acc: &mut [f64; 3], s: f64, v: [f64; 3]) {
+    for c in 0..3 {
+        acc[c] += s * v[c];
+    }
+}
+
+impl<'a> Solver<'a> {
+    fn new(
+        scene: &Scene,
+        visibility: &'a Visibility,
+        settings: &'a HierarchicalSettings,
+    ) -> Solver<'a> {
+        let h = Hierarchy::new(scene);
+        let reflectance: Vec<[f64; 3]> = scene
+            .materials
+            .iter()
+            .map(|m| m.reflectance.map(|r| r as f64))
+            .collect();
+        let exitance: Vec<[f64; 3]> = scene
+            .materials
+            .iter()
+            .map(|m| m.exitance().map(|e| e as f64))
+            .collect();
+        let emitted: f64 = scene
+            .polygons
+            .iter()
+            .map(|p| p.area() as f64 * max3(exitance[p.material as usize]))
+            .sum();
+        let diagonal = scene.diagonal() as f64;
+        let min_edge = settings.min_edge * diagonal;
+        let (n, clusters) = (h.len(), h.clusters.len());
+        let roots = h.root_count();
+        let mut s = Solver {
+            h,
+            visibility,
+            settings,
+            offset: 1e-5 * diagonal,
+            b_ref: emitted / scene.total_area().max(1e-300),
+            total_area: scene.total_area().max(1e-300),
+            min_area: (min_edge * min_edge) as f32,
+            reflectance,
+            exitance,
+            b: vec![[0.0; 3]; n],
+            power: vec![[[0.0; 3]; 6]; clusters],
+            gathered: vec![[0.0; 3]; n],
+            binned: vec![[[0.0; 3]; 6]; clusters],
+            total: vec![[0.0; 3]; n],
+            from_clusters: vec![[0.0; 3]; roots],
+            visible: Vec::new(),
+            rays: 0,
+        };
+        s.visible = s.h.nodes.iter().map(|n| n.area).collect();
+        s
+    }
+
+    fn rho(&self, id: NodeId) -> f64 {
+        let n = self.h.node(id);
+        if n.is_patch() {
+            max3(self.reflectance[n.material as usize])
+        } else {
+            let m = self.h.clusters[n.children as usize].max_reflectance;
+            m[0].max(m[1]).max(m[2]) as f64
+        }
+    }
+
+    /// Whether a link that may misplace `power` (W) at receiver `r` is too coarse: the
+    /// radiosity error `power / A_R`, relative to the receiver's own radiosity (at least a
+    /// tenth of the scene's mean emitted radiosity `B_ref`, so that black or unlit
+    /// receivers stay finite), weighted by `sqrt(A_R / A_total)`, above the link
+    /// tolerance. Relative, because dark regions are looked at as closely as bright ones;
+    /// the weight is what minimises the area-integrated squared error for a given number of
+    /// links (plain power, `A_R`, lets small receivers be badly wrong; plain radiosity,
+    /// `A_R^0`, spends links on them).
+    fn too_large(&self, power: f64, r: NodeId) -> bool {
+        let n = self.h.node(r);
+        let own = if n.is_patch() {
+            max3(self.b[r as usize])
+        } else {
+            0.0
+        };
+        let level = own.max(0.1 * self.b_ref);
+        let area = (n.area as f64).max(1e-300);
+        power / area / level * (area / self.total_area).sqrt() > self.settings.link_tolerance
+    }
+
+    fn can_split(&self, id: NodeId) -> bool {
+        let n = self.h.node(id);
+        !n.is_patch() || (n.area > self.min_area && n.depth < MAX_DEPTH)
+    }
+
+    /// Splits `node` (the receiver when `receiver` is true) of the link r <- s, pushing the
+    /// links to its children; false when it cannot be split.
+    fn split(&mut self, r: NodeId, s: NodeId, receiver: bool, stack: &mut Vec<Candidate>) -> bool {
+        let id = if receiver { r } else { s };
+        if !self.can_split(id) {
+            return false;
+        }
+        if !self.h.has_children(id) {
+            let first = self.h.subdivide(id);
+            // New patches start from their parent's values.
+            let parent = self.b[id as usize];
+            for c in first..first + 4 {
+                self.b.push(parent);
+                self.gathered.push([0.0; 3]);
+                self.total.push([0.0; 3]);
+                self.visible.push(self.h.node(c).area);
+            }
+            debug_assert_eq!(first as usize + 4, self.b.len());
+        }
+        for c in self.h.children(id) {
+            stack.push(if receiver {
+                Candidate::New(c, s)
+            } else {
+                Candidate::New(r, c)
+            });
+        }
+        true
+    }
+
+    /// How far the irradiance at the receiver's centroid from a split source differs when
+    /// gathered from the source's children rather than from its average:
+    /// `max_c |sum_k F(x_R -> S_k) B_k - F(x_R -> S) B_S|` (0 for an unsplit source). The
+    /// kernel is additive, so the two agree exactly where B is uniform.
+    fn source_variation(&self, r: NodeId, s: NodeId, factor: f64) -> f64 {
+        let sn = self.h.node(s);
+        if sn.children == NO_NODE {
+            return 0.0;
+        }
+        let rn = self.h.node(r);
+        let (x, n) = (rn.centre.as_dvec3(), rn.normal.as_dvec3());
+        let mut split = [0.0; 3];
+        for k in self.h.children(s) {
+            let c = self.h.node(k);
+            let (corners, len) = c.corners_f64();
+            let f = kernel::point_to_polygon(x, n, &corners[..len], c.normal.as_dvec3());
+            add_scaled(&mut split, f, self.b[k as usize]);
+        }
+        let whole = self.b[s as usize];
+        (0..3)
+            .map(|c| (split[c] - factor * whole[c]).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Visibility from `scale` times the shadow rays of a link.
+    fn estimate_visibility(&mut self, r: NodeId, s: NodeId, scale: usize) -> f32 {
+        let mut rng = Rng::for_pair(self.settings.seed ^ scale as u64, r as u64, s as u64);
+        let (v, cast) = link::visibility(
+            &self.h,
+            r,
+            s,
+            scale * self.settings.shadow_rays.max(1),
+            &mut rng,
+            self.visibility,
+            self.offset,
+        );
+        self.rays += cast as u64;
+        v
+    }
+
+    /// The six-axis power of a cluster source toward direction `w`, largest channel.
+    fn cluster_intensity(&self, s: NodeId, weights: &[f32; 6]) -> [f64; 3] {
+        let p = &self.power[self.h.node(s).children as usize];
+        let mut out = [0.0; 3];
+        for k in 0..6 {
+            add_scaled(&mut out, weights[k] as f64, p[k]);
+        }
+        out
+    }
+
+    /// Decides one candidate: keeps it in `out`, drops it, or splits it onto `stack`.
+    /// Returns whether anything changed (a split, or a visibility estimated).
+    fn consider(&mut self, c: Candidate, stack: &mut Vec<Candidate>, out: &mut Vec<Link>) -> bool {
+        let (r, s, old) = match c {
+            Candidate::New(r, s) => (r, s, None),
+            Candidate::Existing(l) => (l.receiver, l.source, Some(l)),
+        };
+        if r == s {
+            // A cluster's light among its own children; a planar patch sees nothing of itself.
+            if !self.h.node(r).is_patch() {
+                let kids: Vec<NodeId> = self.h.children(r).collect();
+                for &a in &kids {
+                    for &b in &kids {
+                        stack.push(Candidate::New(a, b));
+                    }
+                }
+                return true;
+            }
+            return false;
+        }
+        let (rn, sn) = (self.h.node(r).clone(), self.h.node(s).clone());
+        let rho = self.rho(r);
+        if rn.is_patch() && sn.is_patch() {
+            if rn.polygon == sn.polygon {
+                return false;
+            }
+            let (area_r, area_s) = (rn.area, sn.area);
+            let (factor, spread_r) = match old {
+                Some(l) => (l.factor, l.spread),
+                None => {
+                    let e = link::patch_estimate(&self.h, r, s);
+                    (e.factor as f32, (area_r as f64 * e.spread) as f32)
+                }
+            };
+            if factor == 0.0 && spread_r == 0.0 {
+                // Neither end sees the other.
+                return old.is_some();
+            }
+            let bs = max3(self.b[s as usize]);
+            let e_r = rho * bs * spread_r as f64;
+            let e_s = rho * area_r as f64 * self.source_variation(r, s, factor as f64);
+            if self.too_large(e_r.max(e_s), r) {
+                let receiver_first = e_r >= e_s;
+                if self.split(r, s, receiver_first, stack)
+                    || self.split(r, s, !receiver_first, stack)
+                {
+                    return true;
+                }
+            }
+            let mut visibility = old.map_or(UNKNOWN, |l| l.visibility);
+            let mut changed = false;
+            let transfer = rho * bs * area_r as f64 * factor as f64;
+            if visibility.is_nan() && bs > 0.0 {
+                // A few rays all agreeing on a link that carries much power may have missed
+                // a partial occlusion: ask more before trusting them.
+                visibility = self.estimate_visibility(r, s, 1);
+                if (visibility == 0.0 || visibility == 1.0) && self.too_large(transfer, r) {
+                    visibility = self.estimate_visibility(r, s, 4);
+                }
+                changed = true;
+            }
+            if visibility > 0.0 && visibility < 1.0 && self.too_large(transfer, r) {
+                let receiver_first = area_r >= area_s;
+                if self.split(r, s, receiver_first, stack)
+                    || self.split(r, s, !receiver_first, stack)
+                {
+                    return true;
+                }
+            }
+            out.push(Link {
+                receiver: r,
+                source: s,
+                factor,
+                visibility,
+                spread: spread_r,
+            });
+            return changed || old.is_none();
+        }
+
+        // A cluster at one end or both: points at a distance.
+        let g = link::point_coupling(&self.h, r, s);
+        let larger_first = rn.radius >= sn.radius;
+        if g.gap <= 0.0 {
+            return self.split(r, s, larger_first, stack) || self.split(r, s, !larger_first, stack);
+        }
+        let toward_s = link::widened_weights(g.direction, g.spread);
+        let toward_r = link::widened_weights(-g.direction, g.spread);
+        let projected_r = link::projected_area(&self.h, r, g.direction, &toward_s) as f64;
+        let intensity = if sn.is_patch() {
+            let a = sn.area * (-sn.normal.dot(g.direction) + g.spread).clamp(0.0, 1.0);
+            max3(self.b[s as usize]) * a as f64
+        } else {
+            max3(self.cluster_intensity(s, &toward_r))
+        };
+        let facing_r = !rn.is_patch() || rn.normal.dot(g.direction) + g.spread > 0.0;
+        let facing_s = !sn.is_patch() || -sn.normal.dot(g.direction) + g.spread > 0.0;
+        if !(facing_r && facing_s) || projected_r == 0.0 {
+            return old.is_some();
+        }
+        let bound = rho * projected_r * intensity / (PI * g.gap * g.gap);
+        if self.too_large(bound, r)
+            && (self.split(r, s, larger_first, stack) || self.split(r, s, !larger_first, stack))
+        {
+            return true;
+        }
+        let factor = old.map_or_else(
+            || link::cluster_factor(&self.h, r, s, &g) as f32,
+            |l| l.factor,
+        );
+        let mut visibility = old.map_or(UNKNOWN, |l| l.visibility);
+        let mut changed = old.is_none();
+        if visibility.is_nan() && intensity > 0.0 {
+            visibility = self.estimate_visibility(r, s, 1);
+            changed = true;
+        }
+        if visibility == 0.0 {
+            return true;
+        }
+        out.push(Link {
+            receiver: r,
+            source: s,
+            factor,
+            visibility,
+            spread: 0.0,
+        });
+        changed
+    }
+
+    /// One refinement pass over `links` (or from the top when empty); returns the new links
+    /// and how many decisions changed something.
+    fn refine(&mut self, links: Vec<Link>) -> (Vec<Link>, usize) {
+        let mut out = Vec::with_capacity(links.len() + links.len() / 4);
+        let mut stack = Vec::new();
+        let mut changes = 0;
+        let mut todo: Vec<Candidate> = if links.is_empty() {
+            vec![Candidate::New(self.h.top, self.h.top)]
+        } else {
+            links.into_iter().map(Candidate::Existing).collect()
+        };
+        while let Some(c) = todo.pop() {
+            stack.push(c);
+            while let Some(c) = stack.pop() {
+                changes += self.consider(c, &mut stack, &mut out) as usize;
+            }
+        }
+        (out, changes)
+    }
+
+    /// Estimates the visibility of links that carry power but have none yet.
+    fn finish_visibility(&mut self, links: &mut [Link]) {
+        for k in 0..links.len() {
+            let l = links[k];
+            if l.visibility.is_nan() {
+                links[k].visibility = self.estimate_visibility(l.receiver, l.source, 1);
+            }
+        }
+    }
+
+    /// Irradiance over every link from the current radiosity: `gathered` for patches,
+    /// `binned` for clusters.
+    fn gather(&mut self, links: &[Link]) {
+        self.gathered.iter_mut().for_each(|g| *g = [0.0; 3]);
+        self.binned.iter_mut().for_each(|g| *g = [[0.0; 3]; 6]);
+        for l in links {
+            let c = l.coupling() as f64;
+            if c == 0.0 {
+                continue;
+            }
+            let (rn, sn) = (self.h.node(l.receiver), self.h.node(l.source));
+            match (rn.kind, sn.kind) {
+                (Kind::Patch, Kind::Patch) => {
+                    let b = self.b[l.source as usize];
+                    add_scaled(&mut self.gathered[l.receiver as usize], c, b);
+                }
+                (Kind::Patch, Kind::Cluster) => {
+                    let u = (sn.centre - rn.centre).normalize_or_zero();
+                    let i = self.cluster_intensity(l.source, &axis_weights(-u));
+                    add_scaled(&mut self.gathered[l.receiver as usize], c, i);
+                }
+                (Kind::Cluster, _) => {
+                    let u = (sn.centre - rn.centre).normalize_or_zero();
+                    let i = if sn.is_patch() {
+                        self.b[l.source as usize]
+                    } else {
+                        self.cluster_intensity(l.source, &axis_weights(-u))
+                    };
+                    let w = axis_weights(u);
+                    let bins = &mut self.binned[rn.children as usize];
+                    for k in 0..6 {
+                        add_scaled(&mut bins[k], c * w[k] as f64, i);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Push: carries irradiance down to every patch (`total`), clusters' bins converted at
+    /// each patch root's normal.
+    fn push(&mut self, id: NodeId, down: [f64; 3], bins: [[f64; 3]; 6]) {
+        let n = self.h.node(id);
+        if n.is_patch() {
+            let mut total = down;
+            add_scaled(&mut total, 1.0, self.gathered[id as usize]);
+            if n.depth == 0 {
+                let w = axis_weights(n.normal);
+                let mut from = [0.0; 3];
+                for k in 0..6 {
+                    add_scaled(&mut from, w[k] as f64, bins[k]);
+                }
+                self.from_clusters[id as usize] = from;
+                add_scaled(&mut total, 1.0, from);
+            }
+            self.total[id as usize] = total;
+            if n.children != NO_NODE {
+                let first = n.children;
+                for c in first..first + 4 {
+                    self.push(c, total, [[0.0; 3]; 6]);
+                }
+            }
+        } else {
+            let slot = n.children as usize;
+            let mut bins = bins;
+            for k in 0..6 {
+                add_scaled(&mut bins[k], 1.0, self.binned[slot][k]);
+            }
+            for c in self.h.clusters[slot].children {
+                self.push(c, [0.0; 3], bins);
+            }
+        }
+    }
+
+    /// Pull: leaves take `B = E + rho H` (unless `leaves` is false), inner patches the
+    /// average of their children over the visible area, clusters the sum of their
+    /// children's six-axis power. Returns the area-weighted squared
+    /// change and squared value of the leaves' radiosity.
+    fn pull(&mut self, id: NodeId, leaves: bool) -> (f64, f64) {
+        let n = self.h.node(id);
+        if n.is_patch() {
+            let (area, first, material) = (n.area as f64, n.children, n.material as usize);
+            if first == NO_NODE {
+                if !leaves {
+                    return (0.0, 0.0);
+                }
+                let (rho, e) = (self.reflectance[material], self.exitance[material]);
+                let h = self.total[id as usize];
+                let new: [f64; 3] = std::array::from_fn(|c| e[c] + rho[c] * h[c]);
+                let old = self.b[id as usize];
+                self.b[id as usize] = new;
+                let change: f64 = (0..3).map(|c| (new[c] - old[c]).powi(2)).sum();
+                let value: f64 = new.iter().map(|x| x * x).sum();
+                return (area * change, area * value);
+            }
+            let (mut change, mut value) = (0.0, 0.0);
+            // The average over the visible part: a buried child neither emits nor reflects.
+            let (mut sum, mut plain) = ([0.0; 3], [0.0; 3]);
+            for c in first..first + 4 {
+                let (dc, dv) = self.pull(c, leaves);
+                change += dc;
+                value += dv;
+                add_scaled(
+                    &mut sum,
+                    self.visible[c as usize] as f64,
+                    self.b[c as usize],
+                );
+                add_scaled(&mut plain, self.h.node(c).area as f64, self.b[c as usize]);
+            }
+            let visible = self.visible[id as usize] as f64;
+            self.b[id as usize] = if visible > 0.0 {
+                sum.map(|x| x / visible)
+            } else {
+                plain.map(|x| x / area.max(1e-300))
+            };
+            (change, value)
+        } else {
+            let slot = n.children as usize;
+            let (mut change, mut value) = (0.0, 0.0);
+            let mut power = [[0.0; 3]; 6];
+            for c in self.h.clusters[slot].children {
+                let (dc, dv) = self.pull(c, leaves);
+                change += dc;
+                value += dv;
+                let child = self.h.node(c);
+                if child.is_patch() {
+                    let w = axis_weights(child.normal);
+                    let (b, a) = (self.b[c as usize], self.visible[c as usize]);
+                    for k in 0..6 {
+                        add_scaled(&mut power[k], (a * w[k]) as f64, b);
+                    }
+                } else {
+                    let p = self.power[child.children as usize];
+                    for k in 0..6 {
+                        add_scaled(&mut power[k], 1.0, p[k]);
+                    }
+                }
+            }
+            self.power[slot] = power;
+            (change, value)
+        }
+    }
+
+    /// Marks the buried leaves: those that see less than [`BURIED_FRACTION`] of what their
+    /// patch links would show them unoccluded. Sets `visible` for every node.
+    fn mark_buried(&mut self, links: &[Link]) {
+        let mut own = vec![(0.0f64, 0.0f64); self.h.len()];
+        for l in links {
+            if self.h.node(l.source).is_patch() && self.h.node(l.receiver).is_patch() {
+                let seen = if l.visibility.is_nan() {
+                    1.0
+                } else {
+                    l.visibility
+                };
+                let o = &mut own[l.receiver as usize];
+                o.0 += (l.factor * seen) as f64;
+                o.1 += l.factor as f64;
+            }
+        }
+        self.mark_below(self.h.top, (0.0, 0.0), &own);
+    }
+
+    fn mark_below(&mut self, id: NodeId, above: (f64, f64), own: &[(f64, f64)]) -> f32 {
+        let n = self.h.node(id);
+        let visible = if n.is_patch() {
+            let o = own[id as usize];
+            let sums = (above.0 + o.0, above.1 + o.1);
+            if n.children == NO_NODE {
+                if sums.0 < BURIED_FRACTION * sums.1 {
+                    0.0
+                } else {
+                    n.area
+                }
+            } else {
+                let first = n.children;
+                (first..first + 4)
+                    .map(|c| self.mark_below(c, sums, own))
+                    .sum()
+            }
+        } else {
+            let kids = self.h.clusters[n.children as usize].children;
+            kids.iter()
+                .map(|&c| self.mark_below(c, (0.0, 0.0), own))
+                .sum()
+        };
+        self.visible[id as usize] = visible;
+        visible
+    }
+
+    /// One Jacobi sweep; returns the relative change of the leaves' radiosity.
+    fn sweep(&mut self, links: &[Link]) -> f64 {
+        self.gather(links);
+        let top = self.h.top;
+        self.push(top, [0.0; 3], [[0.0; 3]; 6]);
+        let (change, value) = self.pull(top, true);
+        if value > 0.0 {
+            (change / value).sqrt()
+        } else {
+            change.sqrt()
+        }
+    }
+
+    /// Sweeps until the relative change falls below `tolerance`.
+    fn solve(
+        &mut self,
+        links: &[Link],
+        tolerance: f64,
+        max_iterations: usize,
+        history: &mut Vec<f64>,
+    ) -> Result<usize, SolveError> {
+        for k in 1..=max_iterations {
+            let r = self.sweep(links);
+            history.push(r);
+            if r < tolerance {
+                return Ok(k);
+            }
+        }
+        Err(SolveError::NotConverged {
+            method: Method::Hierarchical,
+            iterations: max_iterations,
+            residual: *history.last().unwrap_or(&f64::NAN),
+            tolerance,
+        })
+    }
+
+    /// Power emitted, absorbed and escaped at the leaves. What escapes is found by one more
+    /// gather from unit radiosity: a leaf whose links sum to `F` lets `1 - F` of its light out.
+    fn energy(&mut self, links: &[Link]) -> EnergyBalance {
+        let leaves: Vec<NodeId> = (0..self.h.len() as NodeId)
+            .filter(|&id| {
+                let n = self.h.node(id);
+                n.is_patch() && n.children == NO_NODE
+            })
+            .collect();
+        let mut e = EnergyBalance::default();
+        let solved_total = self.total.clone();
+        for &id in &leaves {
+            let n = self.h.node(id);
+            let (rho, ex) = (
+                self.reflectance[n.material as usize],
+                self.exitance[n.material as usize],
+            );
+            let a = self.visible[id as usize] as f64;
+            for c in 0..3 {
+                e.emitted[c] += a * ex[c];
+                e.absorbed[c] += a * (1.0 - rho[c]) * solved_total[id as usize][c];
+            }
+        }
+        // Unit radiosity everywhere: the gathered irradiance is each leaf's link sum.
+        let (b, power, from) = (
+            self.b.clone(),
+            self.power.clone(),
+            self.from_clusters.clone(),
+        );
+        self.b.iter_mut().for_each(|x| *x = [1.0; 3]);
+        self.pull(self.h.top, false);
+        self.gather(links);
+        let top = self.h.top;
+        self.push(top, [0.0; 3], [[0.0; 3]; 6]);
+        for &id in &leaves {
+            let sum = self.total[id as usize][0];
+            for c in 0..3 {
+                e.escaped[c] +=
+                    self.visible[id as usize] as f64 * b[id as usize][c] * (1.0 - sum).max(0.0);
+            }
+        }
+        self.b = b;
+        self.power = power;
+        self.from_clusters = from;
+        self.total = solved_total;
+        for c in 0..3 {
+            let out = e.absorbed[c] + e.escaped[c];
+            e.relative_imbalance[c] = if e.emitted[c] > 0.0 {
+                (e.emitted[c] - out) / e.emitted[c]
+            } else {
+                0.0
+            };
+        }
+        e
+    }
+}
+
+/// Solves a scene hierarchically.
+pub fn solve(
+    scene: &Scene,
+    visibility: &Visibility,
+    settings: &HierarchicalSettings,
+    solver: &SolverSettings,
+    progress: &Progress,
+) -> Result<(HierarchicalSolution, SolveReport), SolveError> {
+    let start = Instant::now();
+    if !(solver.tolerance > 0.0 && solver.tolerance < 1.0) {
+        return Err(SolveError::Settings(format!(
+            "tolerance {} must be in (0, 1)",
+            solver.tolerance
+        )));
+    }
+    if !(settings.link_tolerance > 0.0 && settings.min_edge > 0.0) {
+        return Err(SolveError::Settings(format!(
+            "link tolerance {} and smallest edge {} must be positive",
+            settings.link_tolerance, settings.min_edge
+        )));
+    }
+    let mut s = Solver::new(scene, visibility, settings);
+    let mut history = Vec::new();
+    let mut iterations = 0;
+    let mut refine_seconds = 0.0;
+    progress.start(Stage::Solve, settings.max_passes as u64);
+    // B = E to begin with: the first links are made for direct light.
+    let top = s.h.top;
+    s.push(top, [0.0; 3], [[0.0; 3]; 6]);
+    s.pull(top, true);
+    let t = Instant::now();
+    let (mut links, _) = s.refine(Vec::new());
+    s.mark_buried(&links);
+    refine_seconds += t.elapsed().as_secs_f64();
+    let coarse = solver.tolerance.max(1e-3);
+    let mut passes = 1;
+    loop {
+        iterations += s.solve(&links, coarse, solver.max_iterations, &mut history)?;
+        progress.advance(Stage::Solve, passes as u64);
+        let t = Instant::now();
+        let (next, changes) = s.refine(links);
+        links = next;
+        s.mark_buried(&links);
+        refine_seconds += t.elapsed().as_secs_f64();
+        tracing::debug!(pass = passes, links = links.len(), changes, "refined");
+        if changes == 0 {
+            break;
+        }
+        passes += 1;
+        if passes > settings.max_passes {
+            s.finish_visibility(&mut links);
+            break;
+        }
+    }
+    iterations += s.solve(
+        &links,
+        solver.tolerance,
+        solver.max_iterations,
+        &mut history,
+    )?;
+    progress.finish(Stage::Solve);
+    let energy = s.energy(&links);
+
+    links.sort_unstable_by_key(|l| (l.receiver, l.source));
+    let mut link_start = vec![0u32; s.h.len() + 1];
+    for l in &links {
+        link_start[l.receiver as usize + 1] += 1;
+    }
+    for k in 0..s.h.len() {
+        link_start[k + 1] += link_start[k];
+    }
+    let cluster_links = links
+        .iter()
+        .filter(|l| !(s.h.node(l.receiver).is_patch() && s.h.node(l.source).is_patch()))
+        .count();
+    let bytes = s.h.bytes()
+        + (links.capacity() * std::mem::size_of::<Link>()) as u64
+        + (s.b.capacity() * 24 * 3 + s.power.capacity() * 144 * 2) as u64;
+    let report = HierarchyReport {
+        nodes: s.h.len(),
+        clusters: s.h.clusters.len(),
+        leaves: s.h.leaf_count(),
+        links: links.len(),
+        cluster_links,
+        rays: s.rays,
+        passes,
+        bytes,
+        refine_seconds,
+    };
+    let residual = *history.last().unwrap_or(&0.0);
+    let solve_report = SolveReport {
+        method: Method::Hierarchical,
+        iterations,
+        residual_history: history,
+        residual,
+        ambient: [0.0; 3],
+        energy,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    let solution = HierarchicalSolution {
+        hierarchy: s.h,
+        links,
+        link_start,
+        radiosity: s.b,
+        cluster_power: s.power,
+        from_clusters: s.from_clusters,
+        reflectance: s.reflectance,
+        exitance: s.exitance,
+        ray_offset: s.offset,
+        report,
+    };
+    Ok((solution, solve_report))
+}
+
+impl HierarchicalSolution {
+    /// Links whose receiver is `id`.
+    pub fn links_of(&self, id: NodeId) -> &[Link] {
+        &self.links
+            [self.link_start[id as usize] as usize..self.link_start[id as usize + 1] as usize]
+    }
+
+    /// A cluster's six-axis power toward the weights `w`, W.
+    pub fn cluster_intensity(&self, id: NodeId, w: &[f32; 6]) -> [f64; 3] {
+        let p = &self.cluster_power[self.hierarchy.node(id).children as usize];
+        let mut out = [0.0; 3];
+        for k in 0..6 {
+            add_scaled(&mut out, w[k] as f64, p[k]);
+        }
+        out
+    }
+
+    /// Irradiance a patch root receives through the clusters above it, W/m^2.
+    pub fn from_clusters(&self, root: NodeId) -> [f64; 3] {
+        self.from_clusters[root as usize]
+    }
+
+    /// Reflectance of a material.
+    pub fn reflectance(&self, material: u32) -> [f64; 3] {
+        self.reflectance[material as usize]
+    }
+
+    /// Emitted exitance of a material, W/m^2.
+    pub fn exitance(&self, material: u32) -> [f64; 3] {
+        self.exitance[material as usize]
+    }
+
+    /// The unsplit patches.
+    pub fn leaves(&self) -> impl Iterator<Item = NodeId> + '_ {
+        (0..self.hierarchy.len() as NodeId).filter(|&id| {
+            let n = self.hierarchy.node(id);
+            n.is_patch() && n.children == NO_NODE
+        })
+    }
+}
