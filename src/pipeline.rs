@@ -498,7 +498,14 @@ impl Report {
         let s = &self.solve;
         let t = &self.seconds;
         let ray_s = (t.form_factors + t.reconstruct).max(1e-9);
-        format!(
+        let links = self.hierarchy.as_ref().map_or(String::new(), |h| {
+            format!(
+                "\x20 hierarchy     {} nodes ({} clusters), {} leaves, {} links ({} with clusters), {} rays, {} passes, {}\n",
+                h.nodes, h.clusters, h.leaves, h.links, h.cluster_links, h.rays, h.passes,
+                memory::human(h.bytes),
+            )
+        });
+        let summary = format!(
             "scene {}: {} polygons ({} faces read, {} degenerate dropped, {} non-planar split), {} elements, {} nodes\n\
              \x20 visibility    {} ({:.2} s)\n\
              \x20 form factors  {} pairs ({} cast no rays), {} rays, {} buried receivers, {:.2} s\n\
@@ -532,7 +539,8 @@ impl Report {
             (ff.rays + self.reconstruct.rays) as f64 / 1e6 / ray_s,
             memory::human(self.estimated_bytes),
             memory::human(self.peak_memory_bytes),
-        )
+        );
+        summary + &links
     }
 }
 

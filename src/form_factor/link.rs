@@ -284,7 +284,12 @@ mod tests {
                 // Patch-patch through the point formula: A_S cos cos / (pi d^2).
                 assert!((c - far).abs() < 1e-3 * far, "{c} vs {far}");
             }
-            assert!(e.spread < spread_below * e.factor, "{} vs {}", e.spread, e.factor);
+            assert!(
+                e.spread < spread_below * e.factor,
+                "{} vs {}",
+                e.spread,
+                e.factor
+            );
         }
     }
 }
