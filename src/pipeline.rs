@@ -298,15 +298,7 @@ fn run_hierarchical(
                         .map_or([0.0; 3], |id| solved.radiosity[id as usize])
                 })
                 .collect();
-            let lit = reconstruct::average(&display, &values);
-            let report = ReconstructReport {
-                vertices: lit.positions.len(),
-                triangles: lit.triangles.len(),
-                rays: 0,
-                buried_vertices: 0,
-                seconds: t.elapsed().as_secs_f64(),
-            };
-            (lit, report)
+            reconstruct::averaged(&display, &values, t)
         }
         reconstruct::Method::Gather => reconstruct::gather_hierarchical(
             &solved,
@@ -399,15 +391,7 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
     let (lit, reconstruct_report) = match settings.reconstruct.method {
         reconstruct::Method::Average => {
             let t = Instant::now();
-            let lit = reconstruct::average(&mesh, &solution.radiosity);
-            let report = ReconstructReport {
-                vertices: lit.positions.len(),
-                triangles: lit.triangles.len(),
-                rays: 0,
-                buried_vertices: 0,
-                seconds: t.elapsed().as_secs_f64(),
-            };
-            (lit, report)
+            reconstruct::averaged(&mesh, &solution.radiosity, t)
         }
         reconstruct::Method::Gather => {
             let k = settings.reconstruct.display_subdivision.max(1);

@@ -241,17 +241,8 @@ mod tests {
     fn patch_estimate_matches_the_kernel_and_spreads_vanish_far_away() {
         // Two unit squares facing each other at distance 1, then at distance 20.
         for (z, spread_below) in [(1.0f32, 1.0), (20.0, 4e-3)] {
-            let mut b = crate::scene::SceneBuilder::new("pair");
-            let m = b.material(crate::scene::Material {
-                name: "m".into(),
-                reflectance: [0.5; 3],
-                emission: [1.0; 3],
-            });
-            b.face(
-                "a",
-                vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
-                m,
-            );
+            // A unit square facing up at z = 0, another facing down at height z.
+            let (mut b, m) = crate::scene::unit_square_builder();
             b.face(
                 "b",
                 vec![

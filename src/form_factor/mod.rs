@@ -269,29 +269,18 @@ impl TransferContext<'_> {
             out.factor += w * f;
             return;
         }
-        sample::stratified_points(corners, per_point, rng, &mut scratch.targets);
-        let from = x + receiver.normal * self.offset;
-        // Only targets above the receiver's horizon count: the kernel has already clipped
-        // the rest away, and rays to it would pass through the receiver's own surface.
-        let (mut cast, mut blocked) = (0u32, 0u32);
-        for t in &scratch.targets {
-            if (*t - x).dot(receiver.normal) <= 0.0 {
-                continue;
-            }
-            cast += 1;
-            let to = *t + source.normal * self.offset;
-            if self.visibility.occluded(from.as_vec3(), to.as_vec3()) {
-                blocked += 1;
-            }
-        }
-        if cast > 0 {
-            out.factor += w * f * (cast - blocked) as f64 / cast as f64;
-        } else {
-            // Every jittered target fell below the horizon: a sliver; leave it unoccluded.
-            out.factor += w * f;
-        }
-        out.rays += cast;
-        out.blocked += blocked;
+        let shot = shoot(
+            self.visibility,
+            self.offset,
+            (x, receiver.normal),
+            (corners, source.normal),
+            per_point,
+            rng,
+            &mut scratch.targets,
+        );
+        out.factor += w * f * shot.fraction();
+        out.rays += shot.cast;
+        out.blocked += shot.blocked;
     }
 
     /// Transfers from a receiver to every element not on the receiver's own polygon, in
@@ -361,6 +350,55 @@ impl TransferContext<'_> {
             scratch.candidates_for.resize(receiver.points.len(), None);
         }
     }
+}
+
+/// Shadow rays cast from a point to a polygon.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Shot {
+    /// Rays cast.
+    pub cast: u32,
+    /// Rays blocked.
+    pub blocked: u32,
+}
+
+impl Shot {
+    /// Fraction of the rays that arrived; 1 when none was cast (every target fell below
+    /// the horizon: a sliver, left unoccluded).
+    pub fn fraction(&self) -> f64 {
+        if self.cast == 0 {
+            1.0
+        } else {
+            (self.cast - self.blocked) as f64 / self.cast as f64
+        }
+    }
+}
+
+/// Casts `rays` shadow rays from the point `from = (x, normal)` to stratified points of the
+/// polygon `to = (corners, normal)`, ends lifted by `offset` along their normals. Only
+/// targets above the point's horizon count: the kernel has already clipped the rest away,
+/// and rays to it would pass through the point's own surface.
+pub fn shoot(
+    visibility: &Visibility,
+    offset: f64,
+    from: (DVec3, DVec3),
+    to: (&[DVec3], DVec3),
+    rays: usize,
+    rng: &mut Rng,
+    targets: &mut Vec<DVec3>,
+) -> Shot {
+    let ((x, normal), (corners, source_normal)) = (from, to);
+    sample::stratified_points(corners, rays, rng, targets);
+    let start = (x + normal * offset).as_vec3();
+    let mut shot = Shot::default();
+    for t in targets.iter() {
+        if (*t - x).dot(normal) <= 0.0 {
+            continue;
+        }
+        shot.cast += 1;
+        let end = *t + source_normal * offset;
+        shot.blocked += visibility.occluded(start, end.as_vec3()) as u32;
+    }
+    shot
 }
 
 /// A receiver point is buried (under an object standing on its surface, inside a solid) when

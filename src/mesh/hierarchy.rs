@@ -71,6 +71,11 @@ impl Node {
         self.kind == Kind::Patch
     }
 
+    /// Whether the node is an unsplit patch.
+    pub fn is_leaf(&self) -> bool {
+        self.kind == Kind::Patch && self.children == NO_NODE
+    }
+
     /// Patch corners in double precision.
     pub fn corners_f64(&self) -> ([DVec3; 4], usize) {
         let mut c = [DVec3::ZERO; 4];
@@ -125,6 +130,18 @@ pub fn axis_weights(w: Vec3) -> [f32; 6] {
         w.z.max(0.0),
         (-w.z).max(0.0),
     ]
+}
+
+/// `sum_k w[k] v[k]` over the six axis directions, per channel: a six-axis quantity seen
+/// along the direction whose [`axis_weights`] are `w`.
+pub fn along(v: &[[f64; 3]; 6], w: &[f32; 6]) -> [f64; 3] {
+    let mut out = [0.0; 3];
+    for k in 0..6 {
+        for c in 0..3 {
+            out[c] += w[k] as f64 * v[k][c];
+        }
+    }
+    out
 }
 
 /// Area of a planar polygon, m^2.
@@ -361,7 +378,7 @@ impl Hierarchy {
     /// Splits an unsplit patch into four; returns the first child.
     pub fn subdivide(&mut self, id: NodeId) -> NodeId {
         let n = &self.nodes[id as usize];
-        debug_assert!(n.is_patch() && n.children == NO_NODE);
+        debug_assert!(n.is_leaf());
         let c = n.corners;
         let (polygon, material, normal, depth) = (n.polygon, n.material, n.normal, n.depth + 1);
         let mid = |a: usize, b: usize| (c[a] + c[b]) / 2.0;
@@ -429,12 +446,9 @@ impl Hierarchy {
             .fold(f32::INFINITY, f32::min)
     }
 
-    /// Number of leaves (unsplit patches).
-    pub fn leaf_count(&self) -> usize {
-        self.nodes
-            .iter()
-            .filter(|n| n.is_patch() && n.children == NO_NODE)
-            .count()
+    /// The leaves (unsplit patches).
+    pub fn leaves(&self) -> impl Iterator<Item = NodeId> + '_ {
+        (0..self.nodes.len() as NodeId).filter(|&id| self.nodes[id as usize].is_leaf())
     }
 
     /// The unsplit patches as a mesh of elements, in node order (corners not shared between
@@ -442,10 +456,8 @@ impl Hierarchy {
     pub fn leaf_mesh(&self, scene: &Scene) -> (super::Mesh, Vec<NodeId>) {
         let mut mesh = super::Mesh::default();
         let mut ids = Vec::new();
-        for (id, n) in self.nodes.iter().enumerate() {
-            if !(n.is_patch() && n.children == NO_NODE) {
-                continue;
-            }
+        for id in self.leaves() {
+            let n = &self.nodes[id as usize];
             let surface = scene.polygons[n.polygon as usize].surface;
             let mut nodes = [super::NO_NODE; 4];
             for k in 0..n.len as usize {
@@ -462,7 +474,7 @@ impl Hierarchy {
                 normal: n.normal,
                 centroid: n.centre,
             });
-            ids.push(id as NodeId);
+            ids.push(id);
         }
         (mesh, ids)
     }

@@ -10,9 +10,9 @@
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
 //! visible cast their shadow rays again from `x`.
 
-use crate::form_factor::kernel;
 use crate::form_factor::link::Link;
-use crate::form_factor::sample::{self, Rng};
+use crate::form_factor::sample::Rng;
+use crate::form_factor::{kernel, shoot};
 use crate::mesh::hierarchy::{axis_weights, NodeId, NO_NODE};
 use crate::solve::hierarchical::HierarchicalSolution;
 use crate::visibility::Visibility;
@@ -58,157 +58,114 @@ pub fn radiosity_at(
     rng: &mut Rng,
 ) -> PointRadiosity {
     let h = &solution.hierarchy;
-    let mut out = PointRadiosity::default();
     let Some(leaf) = h.locate(point.polygon, point.x.as_vec3()) else {
-        return out;
+        return PointRadiosity::default();
     };
-    let material = h.node(leaf).material;
-    let (rho, e) = (solution.reflectance(material), solution.exitance(material));
-    let mut irradiance = [0.0f64; 3];
-    let mut targets = Vec::new();
-    let mut id = leaf;
-    let mut root = leaf;
-    while id != NO_NODE && h.node(id).is_patch() {
-        for l in solution.links_of(id) {
-            let c = contribution(
-                solution,
-                point,
-                l,
-                visibility,
-                shadow_rays,
-                offset,
-                rng,
-                &mut targets,
-                &mut out,
-            );
-            for k in 0..3 {
-                irradiance[k] += c[k];
-            }
-        }
-        root = id;
-        id = h.node(id).parent;
-    }
-    let from = solution.from_clusters(root);
-    out.radiosity = std::array::from_fn(|k| e[k] + rho[k] * (irradiance[k] + from[k]));
-    out
-}
-
-/// One link's irradiance at the point.
-#[allow(clippy::too_many_arguments)]
-fn contribution(
-    solution: &HierarchicalSolution,
-    point: &Point,
-    l: &Link,
-    visibility: &Visibility,
-    shadow_rays: usize,
-    offset: f64,
-    rng: &mut Rng,
-    targets: &mut Vec<DVec3>,
-    out: &mut PointRadiosity,
-) -> [f64; 3] {
-    let h = &solution.hierarchy;
-    let s = h.node(l.source);
-    if l.visibility.is_nan() {
-        return [0.0; 3];
-    }
-    if !s.is_patch() {
-        let u = s.centre.as_dvec3() - point.x;
-        let d2 = u.length_squared();
-        let cos = point.normal.dot(u) / d2.sqrt();
-        if cos <= 0.0 {
-            return [0.0; 3];
-        }
-        let w = axis_weights((-u / d2.sqrt()).as_vec3());
-        let i = solution.cluster_intensity(l.source, &w);
-        let f = l.visibility as f64 * cos / (PI * d2);
-        return i.map(|x| f * x);
-    }
-    let mut sum = [0.0; 3];
-    patch_source(
+    let mut gather = Gather {
         solution,
         point,
-        l.source,
-        l.visibility,
         visibility,
         shadow_rays,
         offset,
         rng,
-        targets,
-        out,
-        &mut sum,
-    );
-    sum
+        targets: Vec::new(),
+        out: PointRadiosity::default(),
+        irradiance: [0.0; 3],
+    };
+    let (mut id, mut root) = (leaf, leaf);
+    while id != NO_NODE && h.node(id).is_patch() {
+        for l in solution.links_of(id) {
+            gather.link(l);
+        }
+        root = id;
+        id = h.node(id).parent;
+    }
+    let material = h.node(leaf).material;
+    let (rho, e) = (solution.reflectance(material), solution.exitance(material));
+    let (from, h) = (solution.from_clusters(root), gather.irradiance);
+    let mut out = gather.out;
+    out.radiosity = std::array::from_fn(|k| e[k] + rho[k] * (h[k] + from[k]));
+    out
 }
 
-/// Adds the irradiance at the point from patch `id` (seen with link visibility `v`) to `sum`.
-/// A source close to the point compared with its size is taken from its children, so
-/// that the radiosity varying across it (near a contact line) is resolved at the point.
-#[allow(clippy::too_many_arguments)]
-fn patch_source(
-    solution: &HierarchicalSolution,
-    point: &Point,
-    id: NodeId,
-    v: f32,
-    visibility: &Visibility,
+/// The gather at one point: what it reads, and what it has summed so far.
+struct Gather<'a> {
+    solution: &'a HierarchicalSolution,
+    point: &'a Point,
+    visibility: &'a Visibility,
     shadow_rays: usize,
     offset: f64,
-    rng: &mut Rng,
-    targets: &mut Vec<DVec3>,
-    out: &mut PointRadiosity,
-    sum: &mut [f64; 3],
-) {
-    let h = &solution.hierarchy;
-    let s = h.node(id);
-    if s.children != NO_NODE && point.x.distance(s.centre.as_dvec3()) < NEAR * s.radius as f64 {
-        for c in s.children..s.children + 4 {
-            patch_source(
-                solution,
-                point,
-                c,
-                v,
-                visibility,
-                shadow_rays,
-                offset,
-                rng,
-                targets,
-                out,
-                sum,
-            );
+    rng: &'a mut Rng,
+    targets: Vec<DVec3>,
+    out: PointRadiosity,
+    irradiance: [f64; 3],
+}
+
+impl Gather<'_> {
+    /// Adds one link's irradiance at the point.
+    fn link(&mut self, l: &Link) {
+        let (solution, point) = (self.solution, self.point);
+        let s = solution.hierarchy.node(l.source);
+        if l.visibility.is_nan() {
+            return;
         }
-        return;
+        if s.is_patch() {
+            self.patch(l.source, l.visibility);
+            return;
+        }
+        let u = s.centre.as_dvec3() - point.x;
+        let d2 = u.length_squared();
+        let cos = point.normal.dot(u) / d2.sqrt();
+        if cos <= 0.0 {
+            return;
+        }
+        let w = axis_weights((-u / d2.sqrt()).as_vec3());
+        let i = solution.cluster_intensity(l.source, &w);
+        let f = l.visibility as f64 * cos / (PI * d2);
+        for k in 0..3 {
+            self.irradiance[k] += f * i[k];
+        }
     }
-    let (corners, len) = s.corners_f64();
-    let corners = &corners[..len];
-    let normal = s.normal.as_dvec3();
-    let f = kernel::point_to_polygon(point.x, point.normal, corners, normal);
-    if f <= 0.0 {
-        return;
-    }
-    out.unoccluded += f;
-    let v = if v > 0.0 && v < 1.0 && shadow_rays > 0 {
-        sample::stratified_points(corners, shadow_rays, rng, targets);
-        let from = point.x + point.normal * offset;
-        let (mut cast, mut arrived) = (0u32, 0u32);
-        for t in targets.iter() {
-            if (*t - point.x).dot(point.normal) <= 0.0 {
-                continue;
+
+    /// Adds the irradiance from patch `id`, seen with link visibility `v`. A source close
+    /// to the point compared with its size is taken from its children, so that the
+    /// radiosity varying across it (near a contact line) is resolved at the point.
+    fn patch(&mut self, id: NodeId, v: f32) {
+        let (solution, point) = (self.solution, self.point);
+        let s = solution.hierarchy.node(id);
+        if !s.is_leaf() && point.x.distance(s.centre.as_dvec3()) < NEAR * s.radius as f64 {
+            for c in s.children..s.children + 4 {
+                self.patch(c, v);
             }
-            cast += 1;
-            let to = *t + normal * offset;
-            arrived += !visibility.occluded(from.as_vec3(), to.as_vec3()) as u32;
+            return;
         }
-        out.rays += cast as u64;
-        if cast == 0 {
-            1.0
+        let (corners, len) = s.corners_f64();
+        let corners = &corners[..len];
+        let normal = s.normal.as_dvec3();
+        let f = kernel::point_to_polygon(point.x, point.normal, corners, normal);
+        if f <= 0.0 {
+            return;
+        }
+        self.out.unoccluded += f;
+        let v = if v > 0.0 && v < 1.0 && self.shadow_rays > 0 {
+            let shot = shoot(
+                self.visibility,
+                self.offset,
+                (point.x, point.normal),
+                (corners, normal),
+                self.shadow_rays,
+                self.rng,
+                &mut self.targets,
+            );
+            self.out.rays += shot.cast as u64;
+            shot.fraction()
         } else {
-            arrived as f64 / cast as f64
+            v as f64
+        };
+        self.out.seen += f * v;
+        let b = solution.radiosity[id as usize];
+        for k in 0..3 {
+            self.irradiance[k] += f * v * b[k];
         }
-    } else {
-        v as f64
-    };
-    out.seen += f * v;
-    let b = solution.radiosity[id as usize];
-    for k in 0..3 {
-        sum[k] += f * v * b[k];
     }
 }

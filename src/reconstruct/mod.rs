@@ -213,6 +213,23 @@ pub fn average(mesh: &Mesh, radiosity: &[[f64; 3]]) -> LitMesh {
     }
 }
 
+/// [`average`] with its report, timed from `start`.
+pub fn averaged(
+    mesh: &Mesh,
+    radiosity: &[[f64; 3]],
+    start: Instant,
+) -> (LitMesh, ReconstructReport) {
+    let lit = average(mesh, radiosity);
+    let report = ReconstructReport {
+        vertices: lit.positions.len(),
+        triangles: lit.triangles.len(),
+        rays: 0,
+        buried_vertices: 0,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    (lit, report)
+}
+
 /// One vertex's gather.
 struct Gathered {
     radiosity: [f32; 3],

@@ -23,7 +23,7 @@ use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
 use crate::form_factor::link::{self, Link, UNKNOWN};
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, BURIED_FRACTION};
-use crate::mesh::hierarchy::{axis_weights, Hierarchy, Kind, NodeId, NO_NODE};
+use crate::mesh::hierarchy::{along, axis_weights, Hierarchy, Kind, NodeId, NO_NODE};
 use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
 use crate::visibility::Visibility;
@@ -268,13 +268,25 @@ impl<'a> Solver<'a> {
         true
     }
 
+    /// Splits one end of the link r <- s, the receiver first when `receiver_first`, the
+    /// other end when that one cannot be split; false when neither can.
+    fn split_either(
+        &mut self,
+        r: NodeId,
+        s: NodeId,
+        receiver_first: bool,
+        stack: &mut Vec<Candidate>,
+    ) -> bool {
+        self.split(r, s, receiver_first, stack) || self.split(r, s, !receiver_first, stack)
+    }
+
     /// How far the irradiance at the receiver's centroid from a split source differs when
     /// gathered from the source's children rather than from its average:
     /// `max_c |sum_k F(x_R -> S_k) B_k - F(x_R -> S) B_S|` (0 for an unsplit source). The
     /// kernel is additive, so the two agree exactly where B is uniform.
     fn source_variation(&self, r: NodeId, s: NodeId, factor: f64) -> f64 {
         let sn = self.h.node(s);
-        if sn.children == NO_NODE {
+        if sn.is_leaf() {
             return 0.0;
         }
         let rn = self.h.node(r);
@@ -310,12 +322,7 @@ impl<'a> Solver<'a> {
 
     /// The six-axis power of a cluster source toward direction `w`, largest channel.
     fn cluster_intensity(&self, s: NodeId, weights: &[f32; 6]) -> [f64; 3] {
-        let p = &self.power[self.h.node(s).children as usize];
-        let mut out = [0.0; 3];
-        for k in 0..6 {
-            add_scaled(&mut out, weights[k] as f64, p[k]);
-        }
-        out
+        along(&self.power[self.h.node(s).children as usize], weights)
     }
 
     /// Decides one candidate: keeps it in `out`, drops it, or splits it onto `stack`.
@@ -361,9 +368,7 @@ impl<'a> Solver<'a> {
             let e_s = rho * area_r as f64 * self.source_variation(r, s, factor as f64);
             if self.too_large(e_r.max(e_s), r) {
                 let receiver_first = e_r >= e_s;
-                if self.split(r, s, receiver_first, stack)
-                    || self.split(r, s, !receiver_first, stack)
-                {
+                if self.split_either(r, s, receiver_first, stack) {
                     return true;
                 }
             }
@@ -381,9 +386,7 @@ impl<'a> Solver<'a> {
             }
             if visibility > 0.0 && visibility < 1.0 && self.too_large(transfer, r) {
                 let receiver_first = area_r >= area_s;
-                if self.split(r, s, receiver_first, stack)
-                    || self.split(r, s, !receiver_first, stack)
-                {
+                if self.split_either(r, s, receiver_first, stack) {
                     return true;
                 }
             }
@@ -401,7 +404,7 @@ impl<'a> Solver<'a> {
         let g = link::point_coupling(&self.h, r, s);
         let larger_first = rn.radius >= sn.radius;
         if g.gap <= 0.0 {
-            return self.split(r, s, larger_first, stack) || self.split(r, s, !larger_first, stack);
+            return self.split_either(r, s, larger_first, stack);
         }
         let toward_s = link::widened_weights(g.direction, g.spread);
         let toward_r = link::widened_weights(-g.direction, g.spread);
@@ -418,9 +421,7 @@ impl<'a> Solver<'a> {
             return old.is_some();
         }
         let bound = rho * projected_r * intensity / (PI * g.gap * g.gap);
-        if self.too_large(bound, r)
-            && (self.split(r, s, larger_first, stack) || self.split(r, s, !larger_first, stack))
-        {
+        if self.too_large(bound, r) && self.split_either(r, s, larger_first, stack) {
             return true;
         }
         let factor = old.map_or_else(
@@ -450,18 +451,14 @@ impl<'a> Solver<'a> {
     /// and how many decisions changed something.
     fn refine(&mut self, links: Vec<Link>) -> (Vec<Link>, usize) {
         let mut out = Vec::with_capacity(links.len() + links.len() / 4);
-        let mut stack = Vec::new();
         let mut changes = 0;
-        let mut todo: Vec<Candidate> = if links.is_empty() {
+        let mut stack: Vec<Candidate> = if links.is_empty() {
             vec![Candidate::New(self.h.top, self.h.top)]
         } else {
             links.into_iter().map(Candidate::Existing).collect()
         };
-        while let Some(c) = todo.pop() {
-            stack.push(c);
-            while let Some(c) = stack.pop() {
-                changes += self.consider(c, &mut stack, &mut out) as usize;
-            }
+        while let Some(c) = stack.pop() {
+            changes += self.consider(c, &mut stack, &mut out) as usize;
         }
         (out, changes)
     }
@@ -703,12 +700,7 @@ impl<'a> Solver<'a> {
     /// Power emitted, absorbed and escaped at the leaves. What escapes is found by one more
     /// gather from unit radiosity: a leaf whose links sum to `F` lets `1 - F` of its light out.
     fn energy(&mut self, links: &[Link]) -> EnergyBalance {
-        let leaves: Vec<NodeId> = (0..self.h.len() as NodeId)
-            .filter(|&id| {
-                let n = self.h.node(id);
-                n.is_patch() && n.children == NO_NODE
-            })
-            .collect();
+        let leaves: Vec<NodeId> = self.h.leaves().collect();
         let mut e = EnergyBalance::default();
         let solved_total = self.total.clone();
         for &id in &leaves {
@@ -745,15 +737,7 @@ impl<'a> Solver<'a> {
         self.power = power;
         self.from_clusters = from;
         self.total = solved_total;
-        for c in 0..3 {
-            let out = e.absorbed[c] + e.escaped[c];
-            e.relative_imbalance[c] = if e.emitted[c] > 0.0 {
-                (e.emitted[c] - out) / e.emitted[c]
-            } else {
-                0.0
-            };
-        }
-        e
+        e.with_imbalance()
     }
 }
 
@@ -838,7 +822,7 @@ pub fn solve(
     let report = HierarchyReport {
         nodes: s.h.len(),
         clusters: s.h.clusters.len(),
-        leaves: s.h.leaf_count(),
+        leaves: s.h.leaves().count(),
         links: links.len(),
         cluster_links,
         rays: s.rays,
@@ -880,12 +864,10 @@ impl HierarchicalSolution {
 
     /// A cluster's six-axis power toward the weights `w`, W.
     pub fn cluster_intensity(&self, id: NodeId, w: &[f32; 6]) -> [f64; 3] {
-        let p = &self.cluster_power[self.hierarchy.node(id).children as usize];
-        let mut out = [0.0; 3];
-        for k in 0..6 {
-            add_scaled(&mut out, w[k] as f64, p[k]);
-        }
-        out
+        along(
+            &self.cluster_power[self.hierarchy.node(id).children as usize],
+            w,
+        )
     }
 
     /// Irradiance a patch root receives through the clusters above it, W/m^2.
@@ -901,13 +883,5 @@ impl HierarchicalSolution {
     /// Emitted exitance of a material, W/m^2.
     pub fn exitance(&self, material: u32) -> [f64; 3] {
         self.exitance[material as usize]
-    }
-
-    /// The unsplit patches.
-    pub fn leaves(&self) -> impl Iterator<Item = NodeId> + '_ {
-        (0..self.hierarchy.len() as NodeId).filter(|&id| {
-            let n = self.hierarchy.node(id);
-            n.is_patch() && n.children == NO_NODE
-        })
     }
 }

@@ -204,15 +204,7 @@ impl<'a> System<'a> {
                 e.escaped[c] += a * b[c][i] * (1.0 - row_sum).max(0.0);
             }
         }
-        for c in 0..3 {
-            let out = e.absorbed[c] + e.escaped[c];
-            e.relative_imbalance[c] = if e.emitted[c] > 0.0 {
-                (e.emitted[c] - out) / e.emitted[c]
-            } else {
-                0.0
-            };
-        }
-        e
+        e.with_imbalance()
     }
 
     /// Fails when some elements can neither absorb nor let light escape, directly or
@@ -292,6 +284,21 @@ pub struct EnergyBalance {
     pub escaped: [f64; 3],
     /// `(emitted - absorbed - escaped) / emitted`.
     pub relative_imbalance: [f64; 3],
+}
+
+impl EnergyBalance {
+    /// Fills `relative_imbalance` from the three powers.
+    pub fn with_imbalance(mut self) -> Self {
+        for c in 0..3 {
+            let out = self.absorbed[c] + self.escaped[c];
+            self.relative_imbalance[c] = if self.emitted[c] > 0.0 {
+                (self.emitted[c] - out) / self.emitted[c]
+            } else {
+                0.0
+            };
+        }
+        self
+    }
 }
 
 /// What the solver did.
