@@ -1,6 +1,6 @@
-//! Hierarchical radiosity: the furnace and energy balance in a closed cube, agreement with
-//! the dense solver on the Cornell box, and link counts that grow sub-quadratically with
-//! the scene.
+//! Hierarchical radiosity: the furnace and energy balance in a closed cube and a closed
+//! furnished room, agreement with the dense solver on the Cornell box, and link counts that
+//! grow sub-quadratically with the scene.
 
 mod common;
 
@@ -99,4 +99,20 @@ fn links_grow_sub_quadratically_with_the_scene() {
         growth < 1.0,
         "links {l1} -> {l2} for {p1} -> {p2} polygons: exponent {growth}"
     );
+}
+
+#[test]
+fn the_closed_room_absorbs_what_it_emits() {
+    // Tables, legs and clustered spheres: light reaches most surfaces through cluster
+    // links, whose projected areas and shadow rays must neither lose nor make energy.
+    let out = run(&generate::room(1_000), &hierarchical(1));
+    let e = &out.report.solve.energy;
+    let ratio = e.absorbed[0] / e.emitted[0];
+    // Measured: 0.943 (the link sums' deficits, 1 to 3 % per surface, lose the rest).
+    assert!(
+        (0.92..1.02).contains(&ratio),
+        "absorbed {ratio} of emitted: {e:?}"
+    );
+    let h = out.report.hierarchy.as_ref().unwrap();
+    assert!(h.cluster_links > 0, "{h:?}");
 }

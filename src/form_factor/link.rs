@@ -9,8 +9,9 @@
 //!
 //! Where a cluster takes part, surfaces are far enough apart to be treated as points: the
 //! irradiance at a patch of normal `n` from a cluster `S` in direction `w` at distance `d` is
-//! `I_S(w) (n . -w) / d^2`, with `pi I_S(w) = sum_k B_k A_k max(0, n_k . w)` bounded by the
-//! six-axis weights of [`crate::mesh::hierarchy`]. The transfer is bounded with the
+//! `I_S(w) (n . -w) / d^2`, with `pi I_S(w) = sum_k B_k A_k max(0, n_k . w)` estimated by
+//! a [`super::lobe::Lobe`] and bounded by the six-axis weights of
+//! [`crate::mesh::hierarchy`]. The transfer is bounded with the
 //! distance between the nodes' bounding spheres and directions widened by their angular
 //! size, so a cluster link is only accepted where the whole power it could carry is small.
 
@@ -180,10 +181,12 @@ pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) 
     (p, n.normal.as_dvec3())
 }
 
-/// Fraction of `rays` shadow rays between random points of `r` and `s` that arrive. Ray
-/// ends on patches are stratified; only pairs of points in front of both patch ends count
-/// (the kernel has already cut the rest away). Ends are lifted by `offset` off their
-/// surfaces, toward the other end.
+/// Fraction of `rays` shadow rays between random points of `r` and `s` that arrive. Only
+/// pairs of points in front of both ends count: the kernel (patches) and the projected
+/// areas and bins (clusters) already weigh each end by its cosine, so a ray from the back
+/// of a sphere through its own front would count the sphere's shape twice. Ends on patches
+/// are stratified; a cluster end is drawn again, up to four times, until the
+/// pair faces. Ends are lifted by `offset` off their surfaces, toward the other end.
 pub fn visibility(
     h: &Hierarchy,
     r: NodeId,
@@ -201,29 +204,36 @@ pub fn visibility(
             sample::stratified_points(&c[..len], rays, rng, &mut ends[k]);
         }
     }
+    let draws = if h.node(r).is_patch() && h.node(s).is_patch() {
+        1
+    } else {
+        CLUSTER_DRAWS
+    };
     let (mut cast, mut arrived) = (0u32, 0u32);
     for q in 0..rays {
         let end = |k: usize, id: NodeId, rng: &mut Rng| {
             let n = h.node(id);
             if n.is_patch() {
-                (ends[k][q], n.normal.as_dvec3(), true)
+                (ends[k][q], n.normal.as_dvec3())
             } else {
-                let (p, normal) = sample_point(h, id, rng);
-                (p, normal, false)
+                sample_point(h, id, rng)
             }
         };
-        let (x, nx, x_patch) = end(0, r, rng);
-        let (y, ny, y_patch) = end(1, s, rng);
-        let d = y - x;
-        let (fx, fy) = (d.dot(nx), -d.dot(ny));
-        if (x_patch && fx <= 0.0) || (y_patch && fy <= 0.0) {
-            continue;
-        }
-        let from = x + nx * offset * fx.signum();
-        let to = y + ny * offset * fy.signum();
-        cast += 1;
-        if !visibility.occluded(from.as_vec3(), to.as_vec3()) {
-            arrived += 1;
+        for _ in 0..draws {
+            let (x, nx) = end(0, r, rng);
+            let (y, ny) = end(1, s, rng);
+            let d = y - x;
+            let (fx, fy) = (d.dot(nx), -d.dot(ny));
+            if fx <= 0.0 || fy <= 0.0 {
+                continue;
+            }
+            let from = x + nx * offset;
+            let to = y + ny * offset;
+            cast += 1;
+            if !visibility.occluded(from.as_vec3(), to.as_vec3()) {
+                arrived += 1;
+            }
+            break;
         }
     }
     if cast == 0 {
@@ -232,6 +242,10 @@ pub fn visibility(
     }
     (arrived as f32 / cast as f32, cast)
 }
+
+/// How many times a cluster's end of a shadow ray is drawn before giving up on a pair of
+/// points that face each other.
+const CLUSTER_DRAWS: usize = 4;
 
 #[cfg(test)]
 mod tests {

@@ -19,6 +19,7 @@ pub mod blockers;
 pub mod edges;
 pub mod kernel;
 pub mod link;
+pub mod lobe;
 pub mod sample;
 
 use crate::mesh::Mesh;

@@ -13,7 +13,7 @@
 use crate::form_factor::link::Link;
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, shoot};
-use crate::mesh::hierarchy::{axis_weights, NodeId, NO_NODE};
+use crate::mesh::hierarchy::{NodeId, NO_NODE};
 use crate::solve::hierarchical::HierarchicalSolution;
 use crate::visibility::Visibility;
 use glam::DVec3;
@@ -119,8 +119,7 @@ impl Gather<'_> {
         if cos <= 0.0 {
             return;
         }
-        let w = axis_weights((-u / d2.sqrt()).as_vec3());
-        let i = solution.cluster_intensity(l.source, &w);
+        let i = solution.cluster_intensity(l.source, (-u / d2.sqrt()).as_vec3());
         let f = l.visibility as f64 * cos / (PI * d2);
         for k in 0..3 {
             self.irradiance[k] += f * i[k];

@@ -186,13 +186,13 @@ fn add_box(b: &mut SceneBuilder, group: &str, lo: Vec3, hi: Vec3, material: u32)
     };
     let mut faces = vec![
         [c(0, 1, 0), c(0, 1, 1), c(1, 1, 1), c(1, 1, 0)], // top
-        [c(0, 0, 0), c(1, 0, 0), c(1, 1, 0), c(0, 1, 0)], // -z
-        [c(0, 0, 1), c(0, 1, 1), c(1, 1, 1), c(1, 0, 1)], // +z
-        [c(0, 0, 0), c(0, 1, 0), c(0, 1, 1), c(0, 0, 1)], // -x
-        [c(1, 0, 0), c(1, 0, 1), c(1, 1, 1), c(1, 1, 0)], // +x
+        [c(0, 0, 0), c(0, 1, 0), c(1, 1, 0), c(1, 0, 0)], // -z
+        [c(0, 0, 1), c(1, 0, 1), c(1, 1, 1), c(0, 1, 1)], // +z
+        [c(0, 0, 0), c(0, 0, 1), c(0, 1, 1), c(0, 1, 0)], // -x
+        [c(1, 0, 0), c(1, 1, 0), c(1, 1, 1), c(1, 0, 1)], // +x
     ];
     if lo.y > 0.0 {
-        faces.push([c(0, 0, 0), c(0, 0, 1), c(1, 0, 1), c(1, 0, 0)]); // bottom
+        faces.push([c(0, 0, 0), c(1, 0, 0), c(1, 0, 1), c(0, 0, 1)]); // bottom
     }
     for f in faces {
         b.face(group, f.to_vec(), material);
@@ -252,6 +252,33 @@ mod tests {
             assert!(sum.length() < 1e-3 * area, "{sum} over {area}");
             // The floor faces up, into the room.
             assert!(scene.polygons[0].normal().y > 0.99);
+            // Faces point out of their objects: by the divergence theorem, the enclosed
+            // volume `sum A (n . x) / 3` is positive and equals the boxes' volume (legs are
+            // open at the floor, y = 0, where the missing face would add nothing).
+            let volume = |group: &str| -> f32 {
+                scene
+                    .polygons
+                    .iter()
+                    .filter(|p| scene.surfaces[p.surface as usize].name == group)
+                    .map(|p| p.area_vector().dot(p.vertices[0]) / 6.0)
+                    .sum()
+            };
+            let lights = scene
+                .polygons
+                .iter()
+                .filter(|p| scene.material_of(p).is_emitter())
+                .count();
+            let per_table = 1.2 * 0.8 * 0.05 + 4.0 * 0.08 * 0.08 * 0.7;
+            let v = volume("tables");
+            assert!(
+                (v / (lights as f32 * per_table) - 1.0).abs() < 1e-3,
+                "{v} m^3 of tables for {lights} lights"
+            );
+            let per_sphere = SPHERE_TRIANGLES.min(target / SPHERES_PER_TABLE);
+            let spheres = (target / per_sphere).max(SPHERES_PER_TABLE);
+            let ball = 4.0 / 3.0 * std::f32::consts::PI * 0.1f32.powi(3);
+            let v = volume("objects") / (spheres as f32 * ball);
+            assert!((0.9..1.0).contains(&v), "spheres hold {v} of their volume");
         }
         assert_eq!(parse_room("room-1M"), Some(1_000_000));
         assert_eq!(parse_room("room-250k"), Some(250_000));

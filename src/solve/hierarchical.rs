@@ -4,10 +4,14 @@
 //! The radiosity equation is solved on the nodes of a [`Hierarchy`]: every node gathers
 //! irradiance over its links, `H_R = sum_links c_RS B_S`, a push carries each node's
 //! irradiance down to the leaves (`H_leaf = sum over the node and its ancestors`), where
-//! `B = E + rho H`, and a pull carries radiosity back up as area averages (clusters keep
-//! their power along the six axes). Links are made by refinement from the top cluster's link
-//! to itself: a link is kept where the power it could misplace is below
-//! `eps = link_tolerance * emitted power`, else the receiver or the source is split:
+//! `B = E + rho H`, and a pull carries radiosity back up as area averages. Clusters keep
+//! their projected power `sum B A max(0, n . w)` as a [`Lobe`] for the gather and along the
+//! six axes as a bound for the oracle; the irradiance a cluster takes in is a lobe too,
+//! evaluated at each patch's own normal on the way down. Links are made by refinement from
+//! the top cluster's link to itself: a link is kept where the radiosity it could misplace at
+//! its receiver, relative to the receiver's own and weighted by `sqrt(A_R / A_total)`, is
+//! below the link tolerance, else the receiver or the source is split. The power a link may
+//! misplace is:
 //!
 //! - patch to patch: `rho_R B_S A_R dF_R` (the kernel's spread over the receiver),
 //!   `rho_R dB_S A_S dF_S` (the source's own variation seen through the reverse kernel) and,
@@ -21,12 +25,14 @@
 
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
 use crate::form_factor::link::{self, Link, UNKNOWN};
+use crate::form_factor::lobe::{self, Lobe};
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, BURIED_FRACTION};
 use crate::mesh::hierarchy::{along, axis_weights, Hierarchy, Kind, NodeId, NO_NODE};
 use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
 use crate::visibility::Visibility;
+use glam::Vec3;
 use std::f64::consts::PI;
 use std::time::Instant;
 
@@ -94,8 +100,8 @@ pub struct HierarchicalSolution {
     link_start: Vec<u32>,
     /// Radiosity of every patch node (area average for inner nodes), W/m^2.
     pub radiosity: Vec<[f64; 3]>,
-    /// Clusters' power along the six axes, `sum B A max(0, ±n_a)`, W.
-    cluster_power: Vec<[[f64; 3]; 6]>,
+    /// Clusters' projected power `sum B A max(0, n . w)` as lobes, W.
+    cluster_lobes: Vec<Lobe>,
     /// Irradiance each patch root receives through the clusters above it, W/m^2.
     from_clusters: Vec<[f64; 3]>,
     /// Reflectance and exitance by material.
@@ -122,13 +128,15 @@ struct Solver<'a> {
     exitance: Vec<[f64; 3]>,
     /// Per node: radiosity (patches).
     b: Vec<[f64; 3]>,
-    /// Per cluster: power along the six axes.
+    /// Per cluster: power along the six axes, an upper bound for the oracle.
     power: Vec<[[f64; 3]; 6]>,
+    /// Per cluster: projected power `sum B A max(0, n . w)` as a lobe, what is gathered.
+    lobes: Vec<Lobe>,
     /// Per node: irradiance gathered over its own links (patches).
     gathered: Vec<[f64; 3]>,
-    /// Per cluster: irradiance gathered over its links, binned along the six axes by
-    /// incoming direction.
-    binned: Vec<[[f64; 3]; 6]>,
+    /// Per cluster: irradiance gathered over its links, as a lobe over the receiving
+    /// normal: `sum_links E max(0, n . u)`.
+    binned: Vec<Lobe>,
     /// Per node: total irradiance, ancestors included (patches).
     total: Vec<[f64; 3]>,
     /// Per patch root: the part of `total` that came through clusters.
@@ -194,7 +202,8 @@ impl<'a> Solver<'a> {
             b: vec![[0.0; 3]; n],
             power: vec![[[0.0; 3]; 6]; clusters],
             gathered: vec![[0.0; 3]; n],
-            binned: vec![[[0.0; 3]; 6]; clusters],
+            lobes: vec![Lobe::default(); clusters],
+            binned: vec![Lobe::default(); clusters],
             total: vec![[0.0; 3]; n],
             from_clusters: vec![[0.0; 3]; roots],
             visible: Vec::new(),
@@ -320,9 +329,14 @@ impl<'a> Solver<'a> {
         v
     }
 
-    /// The six-axis power of a cluster source toward direction `w`, largest channel.
-    fn cluster_intensity(&self, s: NodeId, weights: &[f32; 6]) -> [f64; 3] {
+    /// The six-axis bound of a cluster source's projected power toward the weights.
+    fn cluster_bound(&self, s: NodeId, weights: &[f32; 6]) -> [f64; 3] {
         along(&self.power[self.h.node(s).children as usize], weights)
+    }
+
+    /// A cluster source's projected power toward direction `w`, W.
+    fn cluster_intensity(&self, s: NodeId, w: Vec3) -> [f64; 3] {
+        lobe::eval(&self.lobes[self.h.node(s).children as usize], w)
     }
 
     /// Decides one candidate: keeps it in `out`, drops it, or splits it onto `stack`.
@@ -413,7 +427,7 @@ impl<'a> Solver<'a> {
             let a = sn.area * (-sn.normal.dot(g.direction) + g.spread).clamp(0.0, 1.0);
             max3(self.b[s as usize]) * a as f64
         } else {
-            max3(self.cluster_intensity(s, &toward_r))
+            max3(self.cluster_bound(s, &toward_r))
         };
         let facing_r = !rn.is_patch() || rn.normal.dot(g.direction) + g.spread > 0.0;
         let facing_s = !sn.is_patch() || -sn.normal.dot(g.direction) + g.spread > 0.0;
@@ -477,7 +491,7 @@ impl<'a> Solver<'a> {
     /// `binned` for clusters.
     fn gather(&mut self, links: &[Link]) {
         self.gathered.iter_mut().for_each(|g| *g = [0.0; 3]);
-        self.binned.iter_mut().for_each(|g| *g = [[0.0; 3]; 6]);
+        self.binned.iter_mut().for_each(|g| *g = Lobe::default());
         for l in links {
             let c = l.coupling() as f64;
             if c == 0.0 {
@@ -491,7 +505,7 @@ impl<'a> Solver<'a> {
                 }
                 (Kind::Patch, Kind::Cluster) => {
                     let u = (sn.centre - rn.centre).normalize_or_zero();
-                    let i = self.cluster_intensity(l.source, &axis_weights(-u));
+                    let i = self.cluster_intensity(l.source, -u);
                     add_scaled(&mut self.gathered[l.receiver as usize], c, i);
                 }
                 (Kind::Cluster, _) => {
@@ -499,31 +513,24 @@ impl<'a> Solver<'a> {
                     let i = if sn.is_patch() {
                         self.b[l.source as usize]
                     } else {
-                        self.cluster_intensity(l.source, &axis_weights(-u))
+                        self.cluster_intensity(l.source, -u)
                     };
-                    let w = axis_weights(u);
-                    let bins = &mut self.binned[rn.children as usize];
-                    for k in 0..6 {
-                        add_scaled(&mut bins[k], c * w[k] as f64, i);
-                    }
+                    let e = i.map(|x| c * x);
+                    lobe::add_cosine(&mut self.binned[rn.children as usize], u, e);
                 }
             }
         }
     }
 
-    /// Push: carries irradiance down to every patch (`total`), clusters' bins converted at
+    /// Push: carries irradiance down to every patch (`total`), clusters' lobes evaluated at
     /// each patch root's normal.
-    fn push(&mut self, id: NodeId, down: [f64; 3], bins: [[f64; 3]; 6]) {
+    fn push(&mut self, id: NodeId, down: [f64; 3], bins: Lobe) {
         let n = self.h.node(id);
         if n.is_patch() {
             let mut total = down;
             add_scaled(&mut total, 1.0, self.gathered[id as usize]);
             if n.depth == 0 {
-                let w = axis_weights(n.normal);
-                let mut from = [0.0; 3];
-                for k in 0..6 {
-                    add_scaled(&mut from, w[k] as f64, bins[k]);
-                }
+                let from = lobe::eval(&bins, n.normal);
                 self.from_clusters[id as usize] = from;
                 add_scaled(&mut total, 1.0, from);
             }
@@ -531,15 +538,13 @@ impl<'a> Solver<'a> {
             if n.children != NO_NODE {
                 let first = n.children;
                 for c in first..first + 4 {
-                    self.push(c, total, [[0.0; 3]; 6]);
+                    self.push(c, total, Lobe::default());
                 }
             }
         } else {
             let slot = n.children as usize;
             let mut bins = bins;
-            for k in 0..6 {
-                add_scaled(&mut bins[k], 1.0, self.binned[slot][k]);
-            }
+            lobe::add(&mut bins, &self.binned[slot], 1.0);
             for c in self.h.clusters[slot].children {
                 self.push(c, [0.0; 3], bins);
             }
@@ -592,6 +597,7 @@ impl<'a> Solver<'a> {
             let slot = n.children as usize;
             let (mut change, mut value) = (0.0, 0.0);
             let mut power = [[0.0; 3]; 6];
+            let mut lobe = Lobe::default();
             for c in self.h.clusters[slot].children {
                 let (dc, dv) = self.pull(c, leaves);
                 change += dc;
@@ -603,14 +609,17 @@ impl<'a> Solver<'a> {
                     for k in 0..6 {
                         add_scaled(&mut power[k], (a * w[k]) as f64, b);
                     }
+                    lobe::add_cosine(&mut lobe, child.normal, b.map(|x| x * a as f64));
                 } else {
                     let p = self.power[child.children as usize];
                     for k in 0..6 {
                         add_scaled(&mut power[k], 1.0, p[k]);
                     }
+                    lobe::add(&mut lobe, &self.lobes[child.children as usize], 1.0);
                 }
             }
             self.power[slot] = power;
+            self.lobes[slot] = lobe;
             (change, value)
         }
     }
@@ -665,7 +674,7 @@ impl<'a> Solver<'a> {
     fn sweep(&mut self, links: &[Link]) -> f64 {
         self.gather(links);
         let top = self.h.top;
-        self.push(top, [0.0; 3], [[0.0; 3]; 6]);
+        self.push(top, [0.0; 3], Lobe::default());
         let (change, value) = self.pull(top, true);
         if value > 0.0 {
             (change / value).sqrt()
@@ -716,16 +725,17 @@ impl<'a> Solver<'a> {
             }
         }
         // Unit radiosity everywhere: the gathered irradiance is each leaf's link sum.
-        let (b, power, from) = (
+        let (b, power, lobes, from) = (
             self.b.clone(),
             self.power.clone(),
+            self.lobes.clone(),
             self.from_clusters.clone(),
         );
         self.b.iter_mut().for_each(|x| *x = [1.0; 3]);
         self.pull(self.h.top, false);
         self.gather(links);
         let top = self.h.top;
-        self.push(top, [0.0; 3], [[0.0; 3]; 6]);
+        self.push(top, [0.0; 3], Lobe::default());
         for &id in &leaves {
             let sum = self.total[id as usize][0];
             for c in 0..3 {
@@ -735,6 +745,7 @@ impl<'a> Solver<'a> {
         }
         self.b = b;
         self.power = power;
+        self.lobes = lobes;
         self.from_clusters = from;
         self.total = solved_total;
         e.with_imbalance()
@@ -769,7 +780,7 @@ pub fn solve(
     progress.start(Stage::Solve, settings.max_passes as u64);
     // B = E to begin with: the first links are made for direct light.
     let top = s.h.top;
-    s.push(top, [0.0; 3], [[0.0; 3]; 6]);
+    s.push(top, [0.0; 3], Lobe::default());
     s.pull(top, true);
     let t = Instant::now();
     let (mut links, _) = s.refine(Vec::new());
@@ -818,7 +829,9 @@ pub fn solve(
         .count();
     let bytes = s.h.bytes()
         + (links.capacity() * std::mem::size_of::<Link>()) as u64
-        + (s.b.capacity() * 24 * 3 + s.power.capacity() * 144 * 2) as u64;
+        + (s.b.capacity() * 24 * 3) as u64
+        + (s.power.capacity() * std::mem::size_of::<[[f64; 3]; 6]>()) as u64
+        + (s.lobes.capacity() * std::mem::size_of::<Lobe>() * 2) as u64;
     let report = HierarchyReport {
         nodes: s.h.len(),
         clusters: s.h.clusters.len(),
@@ -845,7 +858,7 @@ pub fn solve(
         links,
         link_start,
         radiosity: s.b,
-        cluster_power: s.power,
+        cluster_lobes: s.lobes,
         from_clusters: s.from_clusters,
         reflectance: s.reflectance,
         exitance: s.exitance,
@@ -862,10 +875,10 @@ impl HierarchicalSolution {
             [self.link_start[id as usize] as usize..self.link_start[id as usize + 1] as usize]
     }
 
-    /// A cluster's six-axis power toward the weights `w`, W.
-    pub fn cluster_intensity(&self, id: NodeId, w: &[f32; 6]) -> [f64; 3] {
-        along(
-            &self.cluster_power[self.hierarchy.node(id).children as usize],
+    /// A cluster's projected power `sum B A max(0, n . w)` toward the unit direction `w`, W.
+    pub fn cluster_intensity(&self, id: NodeId, w: Vec3) -> [f64; 3] {
+        lobe::eval(
+            &self.cluster_lobes[self.hierarchy.node(id).children as usize],
             w,
         )
     }
