@@ -108,7 +108,9 @@ fn the_closed_room_absorbs_what_it_emits() {
     let out = run(&generate::room(1_000), &hierarchical(1));
     let e = &out.report.solve.energy;
     let ratio = e.absorbed[0] / e.emitted[0];
-    // Measured: 0.943 (the link sums' deficits, 1 to 3 % per surface, lose the rest).
+    // Measured: 0.943. The rest is lost where it should be: on the backs of the light
+    // panels, one-sided and so black, that hang 1 mm below the ceiling (the ceiling's link
+    // sums are 7 % short), and in leaves straddling the tables' contact lines.
     assert!(
         (0.92..1.02).contains(&ratio),
         "absorbed {ratio} of emitted: {e:?}"
