@@ -33,9 +33,9 @@ enum Command {
         /// Output image: .png, .exr or .pfm [default: SCENE-NAME.png]
         #[arg(short, long)]
         output: Option<PathBuf>,
-        /// Image size WIDTHxHEIGHT
-        #[arg(long, default_value = "512x512", value_parser = parse_size)]
-        size: (u32, u32),
+        /// Image size WIDTHxHEIGHT [default: 512x512, or the size of the scene's camera]
+        #[arg(long, value_parser = parse_size)]
+        size: Option<(u32, u32)>,
         /// Camera eye position x,y,z in metres [default: the scene's camera]
         #[arg(long, value_parser = parse_vec3)]
         eye: Option<[f32; 3]>,
@@ -55,11 +55,12 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         supersample: u32,
     },
-    /// Solve a scene and export the lit mesh (PLY: per-vertex radiosity_r/g/b in W/m^2).
+    /// Solve a scene and export the lit mesh (PLY: per-vertex radiosity_r/g/b in W/m^2;
+    /// binary glTF: per-vertex _RADIOSITY in W/m^2 and COLOR_0, unlit material).
     Solve {
         #[command(flatten)]
         common: Common,
-        /// Output mesh (.ply)
+        /// Output mesh (.ply or .glb)
         #[arg(short, long)]
         output: PathBuf,
     },
@@ -74,7 +75,7 @@ enum Command {
 
 #[derive(Args)]
 struct Common {
-    /// Scene: a built-in name (cornell-box) or a file (.obj)
+    /// Scene: a built-in name (cornell-box, room-N) or a file (.obj, .gltf, .glb)
     #[arg(default_value = "cornell-box")]
     scene: String,
     /// Quality preset. preview: 400 elements, 4 shadow rays, averaged vertices;
@@ -330,8 +331,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .camera
                 .clone()
                 .unwrap_or_else(|| pipeline::default_camera(&scene));
-            camera.width = size.0;
-            camera.height = size.1;
+            if let Some((width, height)) = size {
+                camera.width = width;
+                camera.height = height;
+            }
             if let Some(e) = eye {
                 camera.eye = e.into();
             }
@@ -355,9 +358,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Solve { common, output } => {
             let (scene, settings) = prepare(&common)?;
-            check_output(&output, &common.scene, &["ply"])?;
+            check_output(&output, &common.scene, &io::LIT_MESH_EXTENSIONS)?;
             let out = solve_scene(&scene, &settings, &common)?;
-            io::ply::write_lit_ply(&output, &out.lit, None)
+            io::write_lit_mesh(&output, &out.lit, None)
                 .with_context(|| format!("writing {}", output.display()))?;
             finish(&common, &out.report, &output, None)
         }

@@ -1,11 +1,14 @@
-//! Input and output at the edges of the pipeline: OBJ+MTL scenes in; PLY meshes and
-//! PNG/EXR/PFM images out. Every output is written to a temporary file next to the target
-//! and renamed on success, so a failed run never leaves a partial file.
+//! Input and output at the edges of the pipeline: OBJ+MTL and glTF 2.0 scenes in; lit
+//! meshes (PLY, binary glTF) and PNG/EXR/PFM images out. Every output is written to a
+//! temporary file next to the target and renamed on success, so a failed run never leaves a
+//! partial file.
 
+pub mod gltf;
 pub mod image;
 pub mod obj;
 pub mod ply;
 
+use crate::reconstruct::LitMesh;
 use crate::scene::{Scene, SceneError};
 use std::path::{Path, PathBuf};
 
@@ -21,12 +24,19 @@ pub enum LoadError {
         source: std::io::Error,
     },
     /// The file is malformed.
-    #[error("{}{}: {message}", path.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
+    #[error(
+        "{}{}{}: {message}",
+        path.display(),
+        line.map(|l| format!(":{l}")).unwrap_or_default(),
+        column.map(|c| format!(":{c}")).unwrap_or_default()
+    )]
     Parse {
         /// File.
         path: PathBuf,
         /// 1-based line, where known.
         line: Option<usize>,
+        /// 1-based column, where known (with the line).
+        column: Option<usize>,
         /// What is wrong.
         message: String,
     },
@@ -39,7 +49,7 @@ pub enum LoadError {
         source: SceneError,
     },
     /// The file type is not supported.
-    #[error("{}: unsupported scene format (expected .obj)", path.display())]
+    #[error("{}: unsupported scene format (expected .obj, .gltf or .glb)", path.display())]
     Format {
         /// File.
         path: PathBuf,
@@ -55,9 +65,19 @@ impl LoadError {
     }
 
     pub(crate) fn parse(path: &Path, line: Option<usize>, message: &str) -> Self {
+        Self::parse_at(path, line, None, message)
+    }
+
+    pub(crate) fn parse_at(
+        path: &Path,
+        line: Option<usize>,
+        column: Option<usize>,
+        message: &str,
+    ) -> Self {
         LoadError::Parse {
             path: path.to_path_buf(),
             line,
+            column,
             message: message.to_string(),
         }
     }
@@ -79,10 +99,57 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, LoadError> {
         .map(str::to_ascii_lowercase)
     {
         Some(e) if e == "obj" => obj::load_obj(path),
+        Some(e) if e == "gltf" || e == "glb" => gltf::load_gltf(path),
         _ => Err(LoadError::Format {
             path: path.to_path_buf(),
         }),
     }
+}
+
+/// Lit-mesh formats [`write_lit_mesh`] writes, by file extension.
+pub const LIT_MESH_EXTENSIONS: [&str; 2] = ["ply", "glb"];
+
+/// Writes a lit mesh in the format its extension names (`.ply` or `.glb`), with display
+/// colours tone-mapped from its radiance `B / pi` (`exposure`: linear factor, automatic when
+/// `None`, as for images).
+pub fn write_lit_mesh(path: &Path, mesh: &LitMesh, exposure: Option<f32>) -> std::io::Result<()> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
+        Some("ply") => ply::write_lit_ply(path, mesh, exposure),
+        Some("glb") => gltf::write_lit_glb(path, mesh, exposure),
+        _ => Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!(
+                "{}: unsupported lit-mesh format (use .ply or .glb)",
+                path.display()
+            ),
+        )),
+    }
+}
+
+/// The exposure of a lit mesh's display colours: `exposure`, else the automatic exposure of
+/// its vertex radiances `B / pi` (as if they were an image's pixels).
+pub(crate) fn vertex_exposure(mesh: &LitMesh, exposure: Option<f32>) -> f32 {
+    use crate::render::{tonemap, Image};
+    exposure.unwrap_or_else(|| {
+        tonemap::auto_exposure(&Image {
+            width: mesh.radiosity.len() as u32,
+            height: 1,
+            pixels: vertex_radiance(mesh),
+        })
+    })
+}
+
+/// Radiance `L = B / pi` of each vertex, W/(m^2 sr).
+pub(crate) fn vertex_radiance(mesh: &LitMesh) -> Vec<[f32; 3]> {
+    mesh.radiosity
+        .iter()
+        .map(|b| b.map(|x| x / std::f32::consts::PI))
+        .collect()
 }
 
 /// Writes a file atomically: `write` fills a temporary file in the target's directory,

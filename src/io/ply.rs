@@ -50,20 +50,9 @@ pub fn write_ply(path: &Path, mesh: &LitMesh, colors: &[[u8; 3]]) -> std::io::Re
 /// Writes a lit mesh with display colours tone-mapped from its radiance `B / pi`
 /// (`exposure`: linear factor, automatic when `None`, as for images).
 pub fn write_lit_ply(path: &Path, mesh: &LitMesh, exposure: Option<f32>) -> std::io::Result<()> {
-    use crate::render::{tonemap, Image};
-    let radiance: Vec<[f32; 3]> = mesh
-        .radiosity
-        .iter()
-        .map(|b| b.map(|x| x / std::f32::consts::PI))
-        .collect();
-    let k = exposure.unwrap_or_else(|| {
-        tonemap::auto_exposure(&Image {
-            width: radiance.len() as u32,
-            height: 1,
-            pixels: radiance.clone(),
-        })
-    });
-    let colors: Vec<[u8; 3]> = radiance
+    use crate::render::tonemap;
+    let k = super::vertex_exposure(mesh, exposure);
+    let colors: Vec<[u8; 3]> = super::vertex_radiance(mesh)
         .iter()
         .map(|l| l.map(|x| tonemap::to_srgb8(x, k)))
         .collect();

@@ -68,13 +68,29 @@ pub fn srgb_encode(linear: f32) -> f32 {
     }
 }
 
-/// One channel: scale, clamp, encode, quantize. NaN gives 0.
-pub fn to_srgb8(linear: f32, exposure: f32) -> u8 {
+/// The sRGB transfer function inverted (decoding): an encoded value in [0, 1] to linear.
+pub fn srgb_decode(encoded: f32) -> f32 {
+    if encoded <= 0.040_45 {
+        encoded / 12.92
+    } else {
+        ((encoded + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// One channel's linear display value: scaled by the exposure and clamped to [0, 1]; NaN
+/// gives 0. [`to_srgb8`] encodes and quantizes it.
+pub fn display_linear(linear: f32, exposure: f32) -> f32 {
     let v = (linear * exposure).clamp(0.0, 1.0);
     if v.is_nan() {
-        return 0;
+        0.0
+    } else {
+        v
     }
-    (srgb_encode(v) * 255.0).round() as u8
+}
+
+/// One channel: scale, clamp, encode, quantize. NaN gives 0.
+pub fn to_srgb8(linear: f32, exposure: f32) -> u8 {
+    (srgb_encode(display_linear(linear, exposure)) * 255.0).round() as u8
 }
 
 /// Tone-maps `image` to 8-bit sRGB, RGB interleaved, row 0 at the top; also returns the
@@ -108,6 +124,21 @@ mod tests {
         assert_eq!(to_srgb8(-1.0, 1.0), 0);
         assert_eq!(to_srgb8(f32::NAN, 1.0), 0);
         assert_eq!(to_srgb8(0.25, 2.0), 188);
+    }
+
+    #[test]
+    fn srgb_decode_inverts_encode() {
+        // 8-bit mid value 128 decodes to 0.21586 (tabulated); both pieces invert exactly.
+        assert!((srgb_decode(128.0 / 255.0) - 0.215_861).abs() < 1e-5);
+        for v in [0.0, 0.002, 0.003_130_8, 0.01, 0.18, 0.5, 1.0] {
+            assert!(
+                (srgb_decode(srgb_encode(v)) - v).abs() < 1e-6 * (1.0 + v),
+                "{v}"
+            );
+        }
+        assert_eq!(display_linear(f32::NAN, 1.0), 0.0);
+        assert_eq!(display_linear(0.3, 2.0), 0.6);
+        assert_eq!(display_linear(0.3, 4.0), 1.0);
     }
 
     #[test]
