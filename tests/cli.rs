@@ -150,6 +150,58 @@ fn solve_writes_a_ply_with_radiosity_and_json_report() {
 }
 
 #[test]
+fn solve_reads_gltf_and_writes_glb() {
+    let run = Run::new();
+    let scene = common::write_gltf(&radiosity::scene::cornell_box(), run.dir.path(), "box");
+    let out = run.radiosity(&args(
+        &["solve", scene.to_str().unwrap(), "-o", "box.glb"],
+        &["-q"],
+    ));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let glb = std::fs::read(run.path("box.glb")).unwrap();
+    let document = gltf::Gltf::from_slice(&glb).unwrap();
+    let primitive = document
+        .meshes()
+        .next()
+        .unwrap()
+        .primitives()
+        .next()
+        .unwrap();
+    let radiosity = primitive
+        .get(&gltf::Semantic::Extras("RADIOSITY".into()))
+        .unwrap();
+    let positions = primitive.get(&gltf::Semantic::Positions).unwrap();
+    assert_eq!(radiosity.count(), positions.count());
+    assert!(positions.count() > 150, "{}", positions.count());
+
+    // Bad glTF input fails naming the file, and leaves no output.
+    run.write(
+        "bad.gltf",
+        "{\"asset\": {\"version\": \"2.0\"}, \"scenes\": [",
+    );
+    run.fails(
+        &["solve", "bad.gltf", "-o", "bad.glb"],
+        "bad.gltf:1:",
+        "bad.glb",
+    );
+    std::fs::write(run.path("cut.glb"), &glb[..glb.len() / 2]).unwrap();
+    run.fails(
+        &["solve", "cut.glb", "-o", "cut.ply"],
+        "cut.glb: truncated binary glTF",
+        "cut.ply",
+    );
+    run.fails(
+        &args(&["solve", scene.to_str().unwrap(), "-o", "out.gltf"], &[]),
+        "unsupported output type (use .ply, .glb)",
+        "out.gltf",
+    );
+}
+
+#[test]
 fn help_documents_options_and_defaults() {
     let run = Run::new();
     let out = run.radiosity(&["render", "--help"]);
