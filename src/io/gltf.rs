@@ -382,6 +382,17 @@ fn read_elements<T: Copy + Default>(
     decode: impl Fn(&[u8]) -> T,
 ) -> Result<Vec<T>, String> {
     let count = accessor.count();
+    // Check the bounds before allocating: the count is the file's word.
+    let elements = match accessor.view() {
+        Some(view) => Some(Elements::new(
+            &view,
+            accessor.offset(),
+            count,
+            size,
+            buffers,
+        )?),
+        None => None,
+    };
     let mut values = Vec::new();
     values.try_reserve_exact(count).map_err(|_| {
         format!(
@@ -389,11 +400,8 @@ fn read_elements<T: Copy + Default>(
             accessor.index()
         )
     })?;
-    match accessor.view() {
-        Some(view) => {
-            let elements = Elements::new(&view, accessor.offset(), count, size, buffers)?;
-            values.extend((0..count).map(|i| decode(elements.get(i))));
-        }
+    match elements {
+        Some(elements) => values.extend((0..count).map(|i| decode(elements.get(i)))),
         // Without a buffer view the values start as zeros (sparse accessors).
         None => values.resize(count, T::default()),
     }
@@ -1111,6 +1119,32 @@ mod tests {
         // Two instances of one mesh are two groups, hence two surfaces.
         let names: Vec<&str> = scene.surfaces.iter().map(|s| s.name.as_str()).collect();
         assert_eq!(names, ["tri", "tri#2"]);
+    }
+
+    #[test]
+    fn sparse_accessors_substitute_values() {
+        let mut doc = Doc::default();
+        let p = doc.positions(&TRIANGLE);
+        let at = doc.view(&[1u8, 0]);
+        let new = doc.view(&[2.0f32, 0.0, 0.0].map(f32::to_le_bytes).concat());
+        doc.accessors[p]["max"] = json!([2.0, 1.0, 0.0]);
+        doc.accessors[p]["sparse"] = json!({
+            "count": 1,
+            "indices": {"bufferView": at, "componentType": 5121},
+            "values": {"bufferView": new},
+        });
+        let bytes = doc.finish(json!({
+            "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+            "meshes": [{"primitives": [{"attributes": {"POSITION": p}, "material": 0}]}],
+            "materials": [lamp()],
+        }));
+        let scene = load(&bytes).unwrap();
+        let v = &scene.polygons[0].vertices;
+        assert!(
+            close(v[0], TRIANGLE[0]) && close(v[2], TRIANGLE[2]),
+            "{v:?}"
+        );
+        assert!(close(v[1], [2.0, 0.0, 0.0]), "{v:?}");
     }
 
     #[test]
