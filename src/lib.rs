@@ -41,6 +41,7 @@
 
 pub mod evaluate;
 pub mod form_factor;
+pub mod info;
 pub mod io;
 pub mod memory;
 pub mod mesh;

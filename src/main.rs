@@ -4,10 +4,10 @@
 use anyhow::{bail, Context};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use radiosity::pipeline::{self, Quality, Settings};
+use radiosity::pipeline::{self, Overrides, Quality, Settings};
 use radiosity::progress::{Event, Progress, Stage};
 use radiosity::render::RenderSettings;
-use radiosity::{evaluate, io, mesh::Resolution, reconstruct, solve, visibility::Backend};
+use radiosity::{evaluate, io, reconstruct, solve, visibility::Backend};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -36,6 +36,9 @@ enum Command {
         /// Image size WIDTHxHEIGHT [default: 512x512, or the size of the scene's camera]
         #[arg(long, value_parser = parse_size)]
         size: Option<(u32, u32)>,
+        /// Camera by name, from a scene file's [cameras] [default: the scene's camera]
+        #[arg(long)]
+        camera: Option<String>,
         /// Camera eye position x,y,z in metres [default: the scene's camera]
         #[arg(long, value_parser = parse_vec3)]
         eye: Option<[f32; 3]>,
@@ -60,9 +63,19 @@ enum Command {
     Solve {
         #[command(flatten)]
         common: Common,
-        /// Output mesh (.ply or .glb)
+        /// Output mesh (.ply or .glb) [default: a scene file's output mesh]
         #[arg(short, long)]
-        output: PathBuf,
+        output: Option<PathBuf>,
+    },
+    /// Describe a scene without solving it: polygons, surfaces, materials, emitters, area,
+    /// bounding box and the memory each quality preset would need.
+    Info {
+        /// Scene: a built-in name or a file (.obj, .gltf, .glb, .toml)
+        #[arg(default_value = "cornell-box")]
+        scene: String,
+        /// Print the description as JSON on stdout
+        #[arg(long)]
+        json: bool,
     },
     /// Score a PLY solution against reference probes (probes.json): relative RMS error.
     Evaluate {
@@ -75,14 +88,14 @@ enum Command {
 
 #[derive(Args)]
 struct Common {
-    /// Scene: a built-in name (cornell-box, room-N) or a file (.obj, .gltf, .glb)
+    /// Scene: a built-in name (cornell-box, room-N) or a file (.obj, .gltf, .glb, .toml)
     #[arg(default_value = "cornell-box")]
     scene: String,
     /// Quality preset. preview: 400 elements, 4 shadow rays, averaged vertices;
     /// default: 2000 elements, 4 rays, gather on a 2x finer display mesh;
     /// high: 4000 elements, 4 rays, gather 2x; reference: 16000 elements, 4 rays, gather 2x
-    #[arg(long, default_value = "default")]
-    quality: Quality,
+    #[arg(long)]
+    quality: Option<Quality>,
     /// Target number of elements [default: from the preset]
     #[arg(long, conflicts_with = "element_size")]
     elements: Option<usize>,
@@ -119,8 +132,8 @@ struct Common {
     #[arg(long)]
     display_subdivision: Option<usize>,
     /// Ray-casting backend: auto, embree, bvh
-    #[arg(long, default_value = "auto")]
-    backend: Backend,
+    #[arg(long)]
+    backend: Option<Backend>,
     /// Memory limit, e.g. 2GiB or 500MiB [default: 80% of available memory]
     #[arg(long, value_parser = parse_bytes)]
     memory_limit: Option<u64>,
@@ -139,50 +152,25 @@ struct Common {
 }
 
 impl Common {
-    fn settings(&self) -> Settings {
-        let mut s = Settings::preset(self.quality);
-        if let Some(n) = self.elements {
-            s.resolution = Resolution::ElementCount(n);
+    /// What the flags change.
+    fn overrides(&self) -> Overrides {
+        Overrides {
+            quality: self.quality,
+            elements: self.elements,
+            element_size: self.element_size,
+            solver: self.solver,
+            tolerance: self.tolerance,
+            max_iterations: self.max_iterations,
+            link_tolerance: self.link_tolerance,
+            min_edge: self.min_edge,
+            shadow_rays: self.shadow_rays,
+            receiver_points: self.receiver_points,
+            reconstruct: self.reconstruct,
+            display_subdivision: self.display_subdivision,
+            backend: self.backend,
+            memory_limit: self.memory_limit,
+            seed: self.seed,
         }
-        if let Some(h) = self.element_size {
-            s.resolution = Resolution::ElementSize(h);
-        }
-        if let Some(m) = self.solver {
-            s.solver.method = m;
-        }
-        if let Some(t) = self.tolerance {
-            s.solver.tolerance = t;
-        }
-        if let Some(m) = self.max_iterations {
-            s.solver.max_iterations = m;
-        }
-        if let Some(r) = self.shadow_rays {
-            s.form_factors.shadow_rays = r;
-            s.reconstruct.shadow_rays = r;
-            s.hierarchy.shadow_rays = r;
-        }
-        if let Some(t) = self.link_tolerance {
-            s.hierarchy.link_tolerance = t;
-        }
-        if let Some(e) = self.min_edge {
-            s.hierarchy.min_edge = e;
-        }
-        if let Some(q) = self.receiver_points {
-            s.form_factors.receiver_points = q;
-        }
-        if let Some(m) = self.reconstruct {
-            s.reconstruct.method = m;
-        }
-        if let Some(k) = self.display_subdivision {
-            s.reconstruct.display_subdivision = k;
-        }
-        if let Some(seed) = self.seed {
-            s.form_factors.seed = seed;
-            s.hierarchy.seed = seed;
-        }
-        s.visibility = self.backend;
-        s.memory_limit = self.memory_limit;
-        s
     }
 }
 
@@ -218,28 +206,7 @@ fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
 }
 
 fn parse_bytes(s: &str) -> Result<u64, String> {
-    let lower = s.trim().to_ascii_lowercase();
-    let (number, unit) = lower.split_at(
-        lower
-            .find(|c: char| c.is_ascii_alphabetic())
-            .unwrap_or(lower.len()),
-    );
-    let scale: u64 = match unit.trim() {
-        "" | "b" => 1,
-        "k" | "kb" | "kib" => 1 << 10,
-        "m" | "mb" | "mib" => 1 << 20,
-        "g" | "gb" | "gib" => 1 << 30,
-        "t" | "tb" | "tib" => 1 << 40,
-        u => return Err(format!("unknown unit '{u}' (use B, KiB, MiB, GiB)")),
-    };
-    let n: f64 = number
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{s}' is not a size"))?;
-    if !(n.is_finite() && n > 0.0) {
-        return Err("memory limit must be positive".into());
-    }
-    Ok((n * scale as f64) as u64)
+    radiosity::memory::parse_bytes(s)
 }
 
 /// Progress bars on stderr, one per stage.
@@ -312,6 +279,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             common,
             output,
             size,
+            camera,
             eye,
             target,
             up,
@@ -319,19 +287,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             exposure,
             supersample,
         } => {
+            let job = prepare(&common)?;
+            let exposure = exposure.or(job.loaded.output.exposure);
             let render_settings = RenderSettings {
                 samples_per_pixel_side: supersample,
                 exposure,
             };
             render_settings.validate()?;
-            let (scene, settings) = prepare(&common)?;
-            let output = output.unwrap_or_else(|| PathBuf::from(format!("{}.png", scene.name)));
+            let scene = &job.loaded.scene;
+            let output = output
+                .or_else(|| job.loaded.output.image.clone())
+                .unwrap_or_else(|| PathBuf::from(format!("{}.png", scene.name)));
             check_output(&output, &common.scene, &["png", "exr", "pfm"])?;
-            let mut camera = scene
-                .camera
-                .clone()
-                .unwrap_or_else(|| pipeline::default_camera(&scene));
-            if let Some((width, height)) = size {
+            let mut camera = match &camera {
+                Some(name) => job.loaded.camera(name).map_err(anyhow::Error::msg)?,
+                None => scene
+                    .camera
+                    .clone()
+                    .unwrap_or_else(|| pipeline::default_camera(scene)),
+            };
+            if let Some((width, height)) = size.or(job.loaded.output.size) {
                 camera.width = width;
                 camera.height = height;
             }
@@ -348,21 +323,34 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 camera.vfov_deg = v;
             }
             camera.validate()?;
-            let out = solve_scene(&scene, &settings, &common)?;
+            let out = solve_scene(scene, &job.settings, &common)?;
             let t = std::time::Instant::now();
             let image = radiosity::render::render(&out.lit, &camera, &render_settings)?;
             io::image::write_image(&output, &image, exposure)
                 .with_context(|| format!("writing {}", output.display()))?;
             let render_s = t.elapsed().as_secs_f64();
-            finish(&common, &out.report, &output, Some(render_s))
+            finish(&common, &job.settings, &out.report, &output, Some(render_s))
         }
         Command::Solve { common, output } => {
-            let (scene, settings) = prepare(&common)?;
+            let job = prepare(&common)?;
+            let output = output.or_else(|| job.loaded.output.mesh.clone()).context(
+                "no output mesh: give -o OUT.ply or OUT.glb (or [output] mesh in a scene file)",
+            )?;
             check_output(&output, &common.scene, &io::LIT_MESH_EXTENSIONS)?;
-            let out = solve_scene(&scene, &settings, &common)?;
-            io::write_lit_mesh(&output, &out.lit, None)
+            let out = solve_scene(&job.loaded.scene, &job.settings, &common)?;
+            io::write_lit_mesh(&output, &out.lit, job.loaded.output.exposure)
                 .with_context(|| format!("writing {}", output.display()))?;
-            finish(&common, &out.report, &output, None)
+            finish(&common, &job.settings, &out.report, &output, None)
+        }
+        Command::Info { scene, json } => {
+            let loaded = io::load(&scene)?;
+            let info = radiosity::info::describe(&loaded.scene, &loaded.settings);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&info)?);
+            } else {
+                print!("{info}");
+            }
+            Ok(())
         }
         Command::Evaluate { probes, solution } => {
             let probes = evaluate::load_probes(&probes)?;
@@ -374,15 +362,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-fn prepare(common: &Common) -> anyhow::Result<(radiosity::scene::Scene, Settings)> {
+/// A scene ready to solve and the settings it runs with.
+struct Job {
+    loaded: io::Loaded,
+    settings: Settings,
+}
+
+fn prepare(common: &Common) -> anyhow::Result<Job> {
     if let Some(n) = common.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build_global()
             .context("setting the thread count")?;
     }
-    let scene = io::load_scene(&common.scene)?;
-    Ok((scene, common.settings()))
+    let loaded = io::load(&common.scene)?;
+    // The preset, the scene file's changes, then the flags'.
+    let settings = loaded.settings.then(&common.overrides()).settings();
+    Ok(Job { loaded, settings })
 }
 
 fn solve_scene(
@@ -444,6 +440,7 @@ fn check_output(output: &Path, input: &str, extensions: &[&str]) -> anyhow::Resu
 
 fn finish(
     common: &Common,
+    settings: &Settings,
     report: &pipeline::Report,
     output: &Path,
     render_s: Option<f64>,
@@ -451,7 +448,7 @@ fn finish(
     if common.json {
         let value = serde_json::json!({
             "output": output,
-            "settings": common.settings(),
+            "settings": settings,
             "report": report,
             "render_seconds": render_s,
         });

@@ -36,6 +36,49 @@ pub fn human(bytes: u64) -> String {
     }
 }
 
+/// Parses a byte count with an optional unit: `4GiB`, `500 MiB`, `1.5G`, `2048` (bytes).
+pub fn parse_bytes(s: &str) -> Result<u64, String> {
+    let lower = s.trim().to_ascii_lowercase();
+    let (number, unit) = lower.split_at(
+        lower
+            .find(|c: char| c.is_ascii_alphabetic())
+            .unwrap_or(lower.len()),
+    );
+    let scale: u64 = match unit.trim() {
+        "" | "b" => 1,
+        "k" | "kb" | "kib" => 1 << 10,
+        "m" | "mb" | "mib" => 1 << 20,
+        "g" | "gb" | "gib" => 1 << 30,
+        "t" | "tb" | "tib" => 1 << 40,
+        u => return Err(format!("unknown unit '{u}' (use B, KiB, MiB, GiB)")),
+    };
+    let n: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a size"))?;
+    let bytes = n * scale as f64;
+    if !(bytes.is_finite() && bytes >= 1.0 && bytes < u64::MAX as f64) {
+        return Err(format!("'{s}': a memory limit must be a positive size"));
+    }
+    Ok(bytes as u64)
+}
+
+/// Reads an optional byte count given as a number of bytes or as text for [`parse_bytes`].
+pub fn deserialize_bytes<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<u64>, D::Error> {
+    #[derive(serde::Deserialize)]
+    #[serde(untagged)]
+    enum Bytes {
+        Count(u64),
+        Text(String),
+    }
+    match <Option<Bytes> as serde::Deserialize>::deserialize(d)? {
+        None => Ok(None),
+        Some(Bytes::Count(0)) => Err(serde::de::Error::custom("a memory limit must be positive")),
+        Some(Bytes::Count(n)) => Ok(Some(n)),
+        Some(Bytes::Text(t)) => parse_bytes(&t).map(Some).map_err(serde::de::Error::custom),
+    }
+}
+
 /// A job that would not fit in memory.
 #[derive(Debug, thiserror::Error)]
 #[error("{what} for {elements} elements needs {need}, above the memory limit of {limit}; at most {fit} elements fit: use --elements {fit} (or a larger --element-size, or raise --memory-limit)", need = human(*needed), limit = human(*limit))]

@@ -104,6 +104,120 @@ impl Settings {
     }
 }
 
+/// Changes to a preset, as given on the command line or in a scene file: each field left
+/// `None` keeps the preset's value. Applied in order (a scene file's, then the command
+/// line's), later values win.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Overrides {
+    /// Quality preset the rest changes.
+    pub quality: Option<Quality>,
+    /// Target number of elements.
+    pub elements: Option<usize>,
+    /// Target element edge length, m.
+    pub element_size: Option<f64>,
+    /// Solver.
+    pub solver: Option<Method>,
+    /// Relative residual at which the solver stops.
+    pub tolerance: Option<f64>,
+    /// Most solver sweeps.
+    pub max_iterations: Option<usize>,
+    /// Hierarchical solver: tolerance of a link's error.
+    pub link_tolerance: Option<f64>,
+    /// Hierarchical solver: smallest patch edge as a fraction of the scene's diagonal.
+    pub min_edge: Option<f64>,
+    /// Shadow rays per element pair, link or display point.
+    pub shadow_rays: Option<usize>,
+    /// Receiver quadrature: N x N points per element.
+    pub receiver_points: Option<usize>,
+    /// Vertex reconstruction.
+    pub reconstruct: Option<reconstruct::Method>,
+    /// Display mesh refinement for the gather.
+    pub display_subdivision: Option<usize>,
+    /// Ray-casting backend.
+    pub backend: Option<Backend>,
+    /// Memory limit, bytes (in a file also as text: "4GiB", "500MiB").
+    #[serde(default, deserialize_with = "crate::memory::deserialize_bytes")]
+    pub memory_limit: Option<u64>,
+    /// Seed of the shadow-ray sampling.
+    pub seed: Option<u64>,
+}
+
+impl Overrides {
+    /// `self`, with every value `later` sets taking its place.
+    pub fn then(&self, later: &Overrides) -> Overrides {
+        macro_rules! pick {
+            ($($f:ident),*) => { Overrides { $($f: later.$f.or(self.$f)),* } };
+        }
+        pick!(
+            quality,
+            elements,
+            element_size,
+            solver,
+            tolerance,
+            max_iterations,
+            link_tolerance,
+            min_edge,
+            shadow_rays,
+            receiver_points,
+            reconstruct,
+            display_subdivision,
+            backend,
+            memory_limit,
+            seed
+        )
+    }
+
+    /// The preset (default quality unless set), with these changes.
+    pub fn settings(&self) -> Settings {
+        let mut s = Settings::preset(self.quality.unwrap_or(Quality::Default));
+        if let Some(n) = self.elements {
+            s.resolution = Resolution::ElementCount(n);
+        }
+        if let Some(h) = self.element_size {
+            s.resolution = Resolution::ElementSize(h);
+        }
+        if let Some(m) = self.solver {
+            s.solver.method = m;
+        }
+        if let Some(t) = self.tolerance {
+            s.solver.tolerance = t;
+        }
+        if let Some(m) = self.max_iterations {
+            s.solver.max_iterations = m;
+        }
+        if let Some(r) = self.shadow_rays {
+            s.form_factors.shadow_rays = r;
+            s.reconstruct.shadow_rays = r;
+            s.hierarchy.shadow_rays = r;
+        }
+        if let Some(t) = self.link_tolerance {
+            s.hierarchy.link_tolerance = t;
+        }
+        if let Some(e) = self.min_edge {
+            s.hierarchy.min_edge = e;
+        }
+        if let Some(q) = self.receiver_points {
+            s.form_factors.receiver_points = q;
+        }
+        if let Some(m) = self.reconstruct {
+            s.reconstruct.method = m;
+        }
+        if let Some(k) = self.display_subdivision {
+            s.reconstruct.display_subdivision = k;
+        }
+        if let Some(b) = self.backend {
+            s.visibility = b;
+        }
+        if let Some(seed) = self.seed {
+            s.form_factors.seed = seed;
+            s.hierarchy.seed = seed;
+        }
+        s.memory_limit = self.memory_limit.or(s.memory_limit);
+        s
+    }
+}
+
 /// Errors of the pipeline.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -241,11 +355,12 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
     }
 }
 
-/// Bytes a hierarchical solution of `scene` is expected to need before refinement, with a
-/// display mesh of `display` elements: nodes, links and per-node values for each input
-/// polygon, and the display mesh.
+/// Bytes a hierarchical solution of `scene` is expected to need, with a display mesh of
+/// `display` elements: a fixed part (the ray caster's and the program's own), nodes, links
+/// and per-node values for each input polygon, and the display mesh. Measured on the
+/// generated rooms: 2.9 KiB per polygon at 930k polygons, 4.2 KiB at 93k.
 pub fn estimate_hierarchical_bytes(scene: &Scene, display: usize) -> u64 {
-    2048 * scene.polygons.len() as u64 + 256 * display as u64
+    (64 << 20) + 3200 * scene.polygons.len() as u64 + 256 * display as u64
 }
 
 /// Hierarchical radiosity: links instead of a matrix, evaluated at the display mesh.

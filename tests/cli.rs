@@ -333,3 +333,96 @@ fn the_input_is_never_overwritten() {
     assert!(!out.status.success());
     assert_eq!(std::fs::read(&cube).unwrap(), before);
 }
+
+#[test]
+fn a_scene_file_names_its_camera_image_and_settings() {
+    let run = Run::new();
+    for f in ["cornell_box.obj", "cornell_box.mtl"] {
+        std::fs::copy(common::data(&format!("cornell_box/{f}")), run.path(f)).unwrap();
+    }
+    run.write(
+        "box.toml",
+        r#"[[mesh]]
+path = "cornell_box.obj"
+
+[cameras.front]
+eye = [0.278, 0.273, -0.8]
+target = [0.278, 0.273, 0.0]
+vfov = 39.3
+
+[cameras.top]
+eye = [0.278, 2.0, 0.279]
+target = [0.278, 0.0, 0.28]
+up = [0.0, 0.0, 1.0]
+
+[output]
+camera = "front"
+size = [40, 30]
+image = "front.png"
+
+[settings]
+quality = "preview"
+elements = 100
+"#,
+    );
+    let out = run.radiosity(&["render", "box.toml", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let image = image::open(run.path("front.png")).unwrap();
+    assert_eq!((image.width(), image.height()), (40, 30));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["settings"]["resolution"]["element_count"], 100);
+    // A flag wins over the file; a camera is picked by name.
+    let out = run.radiosity(&[
+        "render",
+        "box.toml",
+        "--camera",
+        "top",
+        "--elements",
+        "60",
+        "-o",
+        "top.png",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["settings"]["resolution"]["element_count"], 60);
+    assert!(run.path("top.png").exists());
+    run.fails(
+        &["render", "box.toml", "--camera", "side", "-o", "side.png"],
+        "no camera named 'side'",
+        "side.png",
+    );
+    // `solve` takes its output from -o or the file; with neither, it says so.
+    run.fails(&["solve", "box.toml"], "no output mesh", "box.ply");
+}
+
+#[test]
+fn info_describes_a_scene_without_solving_it() {
+    let run = Run::new();
+    let out = run.radiosity(&["info", "cornell-box", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let scene = radiosity::scene::cornell_box();
+    assert_eq!(json["polygons"], scene.polygons.len());
+    assert_eq!(json["surfaces"], scene.surfaces.len());
+    assert_eq!(json["presets"].as_array().unwrap().len(), 4);
+    let text = run.radiosity(&["info", "room-2k"]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(
+        text.contains("hierarchical") && text.contains("emitters"),
+        "{text}"
+    );
+    run.fails(&["info", "nowhere.obj"], "nowhere.obj", "nowhere.png");
+}

@@ -7,9 +7,10 @@ pub mod gltf;
 pub mod image;
 pub mod obj;
 pub mod ply;
+pub mod scene_file;
 
 use crate::reconstruct::LitMesh;
-use crate::scene::{Scene, SceneError};
+use crate::scene::{Scene, SceneBuilder, SceneError};
 use std::path::{Path, PathBuf};
 
 /// Errors reading input files, with the file and (where known) the line.
@@ -49,7 +50,7 @@ pub enum LoadError {
         source: SceneError,
     },
     /// The file type is not supported.
-    #[error("{}: unsupported scene format (expected .obj, .gltf or .glb)", path.display())]
+    #[error("{}: unsupported scene format (expected .obj, .gltf, .glb or .toml)", path.display())]
     Format {
         /// File.
         path: PathBuf,
@@ -93,17 +94,87 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, LoadError> {
             source: e,
         });
     }
-    match path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-    {
-        Some(e) if e == "obj" => obj::load_obj(path),
-        Some(e) if e == "gltf" || e == "glb" => gltf::load_gltf(path),
+    match extension(path).as_deref() {
+        Some("obj") => obj::load_obj(path),
+        Some("gltf" | "glb") => gltf::load_gltf(path),
+        Some("toml") => Ok(scene_file::load_scene_file(path)?.scene),
         _ => Err(LoadError::Format {
             path: path.to_path_buf(),
         }),
     }
+}
+
+/// Reads a mesh file (.obj, .gltf, .glb) into an unvalidated builder.
+pub fn read_builder(path: &Path) -> Result<SceneBuilder, LoadError> {
+    match extension(path).as_deref() {
+        Some("obj") => obj::read_obj(path),
+        Some("gltf" | "glb") => gltf::read_gltf(path),
+        _ => Err(LoadError::Format {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+fn extension(path: &Path) -> Option<String> {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+}
+
+/// A scene with what came with it: cameras by name, and, from a scene file, what to write
+/// and settings changes.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    /// The scene.
+    pub scene: Scene,
+    /// Named cameras (scene files).
+    pub cameras: Vec<(String, crate::render::Camera)>,
+    /// What to write (scene files).
+    pub output: scene_file::Output,
+    /// Settings changes (scene files), which command-line flags override.
+    pub settings: crate::pipeline::Overrides,
+}
+
+impl Loaded {
+    /// The camera named `name`, or an error that lists the names there are.
+    pub fn camera(&self, name: &str) -> Result<crate::render::Camera, String> {
+        self.cameras
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c.clone())
+            .ok_or_else(|| {
+                let names: Vec<&str> = self.cameras.iter().map(|(n, _)| n.as_str()).collect();
+                format!(
+                    "no camera named '{name}' in {} (cameras: {})",
+                    self.scene.name,
+                    if names.is_empty() {
+                        "none".to_string()
+                    } else {
+                        names.join(", ")
+                    }
+                )
+            })
+    }
+}
+
+/// Loads a built-in scene, a mesh file or a scene file (.toml) with everything it names.
+pub fn load(name_or_path: &str) -> Result<Loaded, LoadError> {
+    let path = Path::new(name_or_path);
+    if extension(path).as_deref() == Some("toml") {
+        let f = scene_file::load_scene_file(path)?;
+        return Ok(Loaded {
+            scene: f.scene,
+            cameras: f.cameras,
+            output: f.output,
+            settings: f.settings,
+        });
+    }
+    Ok(Loaded {
+        scene: load_scene(name_or_path)?,
+        cameras: Vec::new(),
+        output: scene_file::Output::default(),
+        settings: crate::pipeline::Overrides::default(),
+    })
 }
 
 /// Lit-mesh formats [`write_lit_mesh`] writes, by file extension.

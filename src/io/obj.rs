@@ -28,6 +28,20 @@ pub fn load_obj(path: &Path) -> Result<Scene, LoadError> {
     parse(path, &text, &name, mtl_text)
 }
 
+/// Reads an OBJ file and the MTL files it names into an unvalidated builder, for callers
+/// that add to the scene before building it.
+pub fn read_obj(path: &Path) -> Result<SceneBuilder, LoadError> {
+    let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
+    let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let mtl_text = |mtl: &Path| -> Result<(PathBuf, String), LoadError> {
+        let p = dir.join(mtl);
+        std::fs::read_to_string(&p)
+            .map(|t| (p.clone(), t))
+            .map_err(|e| LoadError::io(&p, e))
+    };
+    Ok(parse_builder(path, &text, "", mtl_text)?.0)
+}
+
 /// Parses OBJ text whose MTL files come from `mtl_source` (path as written in `mtllib`).
 pub(crate) fn parse(
     path: &Path,
@@ -35,6 +49,20 @@ pub(crate) fn parse(
     name: &str,
     mtl_source: impl Fn(&Path) -> Result<(PathBuf, String), LoadError>,
 ) -> Result<Scene, LoadError> {
+    let (builder, mtl_files) = parse_builder(path, text, name, mtl_source)?;
+    builder
+        .build()
+        .map_err(|e| locate_scene_error(path, &mtl_files, e))
+}
+
+/// The faces and materials of OBJ text, and the MTL files read (for error locations).
+#[allow(clippy::type_complexity)]
+fn parse_builder(
+    path: &Path,
+    text: &str,
+    name: &str,
+    mtl_source: impl Fn(&Path) -> Result<(PathBuf, String), LoadError>,
+) -> Result<(SceneBuilder, Vec<(PathBuf, String)>), LoadError> {
     // Find the problem line ourselves first: tobj's errors carry no location.
     check_lines(path, text)?;
     // tobj takes an `Fn` loader; collect what it saw through cells.
@@ -126,9 +154,7 @@ pub(crate) fn parse(
             );
         }
     }
-    builder
-        .build()
-        .map_err(|e| locate_scene_error(path, &mtl_files, e))
+    Ok((builder, mtl_files))
 }
 
 /// Checks each `v` and `f` line so that malformed input is reported with its line.

@@ -187,6 +187,60 @@ impl SceneBuilder {
         self.faces.push((vertices, material, g as u32));
     }
 
+    /// Materials added so far, in id order.
+    pub fn materials(&self) -> &[Material] {
+        &self.materials
+    }
+
+    /// Materials added so far, to change in place before building.
+    pub fn materials_mut(&mut self) -> &mut [Material] {
+        &mut self.materials
+    }
+
+    /// Names of the groups added so far.
+    pub fn groups(&self) -> &[String] {
+        &self.groups
+    }
+
+    /// Gives every face of `group` the material `material`; returns how many faces changed.
+    pub fn set_group_material(&mut self, group: &str, material: MaterialId) -> usize {
+        let Some(g) = self.groups.iter().position(|n| n == group) else {
+            return 0;
+        };
+        let mut count = 0;
+        for f in self.faces.iter_mut().filter(|f| f.2 == g as u32) {
+            f.1 = material;
+            count += 1;
+        }
+        count
+    }
+
+    /// The material of the first face of `group`, if it has any face.
+    pub fn group_material(&self, group: &str) -> Option<MaterialId> {
+        let g = self.groups.iter().position(|n| n == group)? as u32;
+        self.faces.iter().find(|f| f.2 == g).map(|f| f.1)
+    }
+
+    /// Adds the faces and materials of `other`, its vertices moved by `place`; with
+    /// `two_sided`, every face is also added reversed (back to back). Its camera is kept
+    /// where this builder has none.
+    pub fn append(&mut self, other: SceneBuilder, place: impl Fn(Vec3) -> Vec3, two_sided: bool) {
+        let first = self.materials.len() as MaterialId;
+        self.materials.extend(other.materials);
+        if self.camera.is_none() {
+            self.camera = other.camera;
+        }
+        for (vertices, material, group) in other.faces {
+            let moved: Vec<Vec3> = vertices.into_iter().map(&place).collect();
+            let name = &other.groups[group as usize];
+            if two_sided {
+                let back: Vec<Vec3> = moved.iter().rev().copied().collect();
+                self.face(name, back, first + material);
+            }
+            self.face(name, moved, first + material);
+        }
+    }
+
     /// Sets the scene's camera.
     pub fn camera(&mut self, camera: Camera) {
         self.camera = Some(camera);
