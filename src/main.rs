@@ -74,7 +74,7 @@ enum Command {
 
 #[derive(Args)]
 struct Common {
-    /// Scene: a built-in name (cornell-box) or a file (.obj)
+    /// Scene: a built-in name (cornell-box, room-N) or a file (.obj with its .mtl, or .ply)
     #[arg(default_value = "cornell-box")]
     scene: String,
     /// Quality preset. preview: 400 elements, 4 shadow rays, averaged vertices;

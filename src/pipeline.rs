@@ -490,7 +490,7 @@ impl Report {
             )
         });
         let summary = format!(
-            "scene {}: {} polygons ({} faces read, {} degenerate dropped, {} non-planar split), {} elements, {} nodes\n\
+            "scene {}: {} polygons ({} faces read, {} degenerate dropped, {} non-planar split, {} non-convex triangulated, {} duplicate), {} elements, {} nodes\n\
              \x20 visibility    {} ({:.2} s)\n\
              \x20 form factors  {} pairs ({} cast no rays), {} rays, {} buried receivers, {:.2} s\n\
              \x20 solve         {}: {} iterations, residual {:.2e}, energy imbalance {:.1e}, {:.2} s\n\
@@ -502,6 +502,8 @@ impl Report {
             self.input.input_faces,
             self.input.degenerate_dropped,
             self.input.nonplanar_split,
+            self.input.nonconvex_triangulated,
+            self.input.duplicate_faces,
             self.mesh.elements,
             self.mesh.nodes,
             self.visibility_backend,

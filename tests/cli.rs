@@ -189,6 +189,21 @@ fn bad_inputs_fail_cleanly() {
         "bad.obj:4",
         "a.ply",
     );
+    let ngon = run.write(
+        "tie.obj",
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n# crossed\nf 1 3 2 4\n",
+    );
+    run.fails(
+        &["solve", ngon.to_str().unwrap(), "-o", "a.ply"],
+        "tie.obj:6",
+        "a.ply",
+    );
+    run.write("bad.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n");
+    run.fails(
+        &["solve", "bad.ply", "-o", "a.ply"],
+        "face 0: vertex index 3 out of range",
+        "a.ply",
+    );
     let garbage = run.write("garbage.obj", "v 1 2\n\u{0}\u{1}binary");
     run.fails(
         &["solve", garbage.to_str().unwrap(), "-o", "a.ply"],
@@ -280,4 +295,57 @@ fn the_input_is_never_overwritten() {
     ]);
     assert!(!out.status.success());
     assert_eq!(std::fs::read(&cube).unwrap(), before);
+}
+
+#[test]
+fn solves_a_ply_scene() {
+    let run = Run::new();
+    // The closed-cube furnace with sRGB colour 188 (linear 0.5029) and Le = 1.
+    common::furnace_ply(&run.path("box.ply"), common::PlyFormat::Ascii, 188, 1.0);
+    let out = run.radiosity(&args(&["solve", "box.ply", "-o", "lit.ply"], &["--json"]));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["report"]["input"]["input_faces"], 6);
+    let lit = radiosity::io::ply::read_ply(&run.path("lit.ply")).unwrap();
+    let rho = ((188.0 / 255.0 + 0.055) / 1.055f64).powf(2.4);
+    let exact = std::f64::consts::PI / (1.0 - rho);
+    for b in &lit.radiosity {
+        for &c in b {
+            assert!((c as f64 - exact).abs() / exact < 5e-3, "{c} vs {exact}");
+        }
+    }
+}
+
+#[test]
+fn a_missing_material_library_is_a_warning() {
+    let run = Run::new();
+    let text = cube("0.5").replace("mtllib cube.mtl", "mtllib missing.mtl cube.mtl");
+    let (obj, mtl) = text.split_once("\n#MTL\n").unwrap();
+    run.write("cube.mtl", mtl);
+    run.write("cube.obj", obj);
+    let out = run.radiosity(&args(&["solve", "cube.obj", "-o", "a.ply"], &[]));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("WARN") && stderr.contains("cube.obj:1") && stderr.contains("missing.mtl"),
+        "{stderr}"
+    );
+    // The report carries it too; the materials of cube.mtl still apply.
+    let out = run.radiosity(&args(&["solve", "cube.obj", "-o", "a.ply"], &["--json"]));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let warnings = report["report"]["input"]["warnings"].as_array().unwrap();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].as_str().unwrap().contains("cannot be read"));
+    // Without its library the walls would take the default material and nothing would emit.
+    let bare = cube("0.5").replace("mtllib cube.mtl", "mtllib gone.mtl");
+    run.write("bare.obj", bare.split_once("\n#MTL\n").unwrap().0);
+    run.fails(
+        &["solve", "bare.obj", "-o", "b.ply"],
+        "no material emits",
+        "b.ply",
+    );
 }

@@ -1,4 +1,4 @@
-//! Input and output at the edges of the pipeline: OBJ+MTL scenes in; PLY meshes and
+//! Input and output at the edges of the pipeline: OBJ+MTL and PLY scenes in; PLY meshes and
 //! PNG/EXR/PFM images out. Every output is written to a temporary file next to the target
 //! and renamed on success, so a failed run never leaves a partial file.
 
@@ -39,7 +39,7 @@ pub enum LoadError {
         source: SceneError,
     },
     /// The file type is not supported.
-    #[error("{}: unsupported scene format (expected .obj)", path.display())]
+    #[error("{}: unsupported scene format (expected .obj or .ply)", path.display())]
     Format {
         /// File.
         path: PathBuf,
@@ -79,6 +79,7 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, LoadError> {
         .map(str::to_ascii_lowercase)
     {
         Some(e) if e == "obj" => obj::load_obj(path),
+        Some(e) if e == "ply" => ply::load_ply(path),
         _ => Err(LoadError::Format {
             path: path.to_path_buf(),
         }),

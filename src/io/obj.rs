@@ -1,13 +1,29 @@
-//! Wavefront OBJ + MTL input (through `tobj`).
+//! Wavefront OBJ + MTL input.
+//!
+//! Read from the OBJ: `v x y z [w]` (an optional `w` divides the coordinates; vertex colours
+//! after them are ignored), `f` with any number of vertices (references `v`, `v/vt`,
+//! `v//vn` or `v/vt/vn`; negative ones count back from the latest vertex, `-1` being it),
+//! `o` and `g` (each name is a group of the scene; faces before either are in group
+//! `default`), `usemtl`, and `mtllib` with one or more file names, on as many lines as
+//! needed. Other statements (`vt`, `vn`, `l`, `p`, `s`, ...) are ignored. Faces stay
+//! polygons: the scene builder keeps convex ones whole and triangulates the others.
 //!
 //! Conventions: `Kd` is the diffuse reflectance (linear RGB), `Ke` the emitted **radiance**
-//! W/(m^2 sr) (the pbrt/Mitsuba reading), so the emitted exitance is `E = pi * Ke`. Faces are
-//! read as polygons without triangulation; each `o`/`g` group becomes a group of the scene.
+//! W/(m^2 sr) (the pbrt/Mitsuba reading), so the emitted exitance is `E = pi * Ke`. MTL files
+//! are read through `tobj`, relative to the OBJ file's folder.
+//!
+//! Forgiving where a scene can still be rendered, strict elsewhere: a material library that
+//! cannot be read, a `usemtl` naming no known material, and faces before any `usemtl` get the
+//! default material (grey reflectance [`DEFAULT_REFLECTANCE`]) and a warning in the scene's
+//! report. Malformed statements, face indices that are 0 or out of range, non-finite
+//! coordinates and unusable faces (self-intersecting ones) are errors with `file:line`.
 
 use super::LoadError;
-use crate::scene::{Material, Scene, SceneBuilder, SceneError};
+use crate::scene::{
+    default_material, Material, MaterialId, Scene, SceneBuilder, SceneError, DEFAULT_REFLECTANCE,
+};
 use glam::Vec3;
-use std::cell::RefCell;
+use std::collections::HashMap;
 use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
 
@@ -28,172 +44,260 @@ pub fn load_obj(path: &Path) -> Result<Scene, LoadError> {
     parse(path, &text, &name, mtl_text)
 }
 
+/// The MTL files read and the materials they define.
+struct Libraries {
+    /// Each file read, with its text (to locate material errors).
+    files: Vec<(PathBuf, String)>,
+    /// Material name -> id in the builder; the first definition of a name wins.
+    by_name: HashMap<String, MaterialId>,
+}
+
 /// Parses OBJ text whose MTL files come from `mtl_source` (path as written in `mtllib`).
+/// `mtl_source` failing with [`LoadError::Io`] means the library cannot be read: a warning.
 pub(crate) fn parse(
     path: &Path,
     text: &str,
     name: &str,
     mtl_source: impl Fn(&Path) -> Result<(PathBuf, String), LoadError>,
 ) -> Result<Scene, LoadError> {
-    // Find the problem line ourselves first: tobj's errors carry no location.
-    check_lines(path, text)?;
-    // tobj takes an `Fn` loader; collect what it saw through cells.
-    let mtl_files: RefCell<Vec<(PathBuf, String)>> = RefCell::new(Vec::new());
-    let mtl_error: RefCell<Option<LoadError>> = RefCell::new(None);
-    let options = tobj::LoadOptions {
-        triangulate: false,
-        single_index: false,
-        ignore_points: true,
-        ignore_lines: true,
-    };
-    let loaded = tobj::load_obj_buf(&mut BufReader::new(Cursor::new(text)), &options, |mtl| {
-        let source = mtl_source(mtl);
-        match source {
-            Ok((p, t)) => {
-                let parsed = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(t.as_bytes())));
-                if parsed.is_err() {
-                    mtl_error.borrow_mut().get_or_insert(LoadError::parse(
-                        &p,
-                        None,
-                        "malformed MTL file",
-                    ));
-                }
-                mtl_files.borrow_mut().push((p, t));
-                parsed
-            }
-            Err(e) => {
-                mtl_error.borrow_mut().get_or_insert(e);
-                Err(tobj::LoadError::OpenFileFailed)
-            }
-        }
-    });
-    let (models, materials) =
-        loaded.map_err(|e| LoadError::parse(path, None, &format!("malformed OBJ: {e}")))?;
-    if let Some(e) = mtl_error.into_inner() {
-        return Err(e);
-    }
-    let mtl_files = mtl_files.into_inner();
-    let materials = materials.unwrap_or_default();
-
     let mut builder = SceneBuilder::new(name);
-    let mut ids = Vec::with_capacity(materials.len());
-    for m in &materials {
-        ids.push(builder.material(Material {
-            name: m.name.clone(),
-            reflectance: m.diffuse.unwrap_or([0.0; 3]),
-            emission: m.emissive.unwrap_or([0.0; 3]),
-        }));
-    }
-    let mut default_material = None;
-    for model in &models {
-        let mesh = &model.mesh;
-        let material = match mesh.material_id.and_then(|i| ids.get(i)) {
-            Some(&id) => id,
-            None => *default_material.get_or_insert_with(|| {
-                tracing::warn!(
-                    "{}: group '{}' has no material; using grey reflectance 0.5",
-                    path.display(),
-                    model.name
-                );
-                builder.material(Material {
-                    name: "default".into(),
-                    reflectance: [0.5; 3],
-                    emission: [0.0; 3],
-                })
-            }),
-        };
-        let position = |i: u32| {
-            let k = 3 * i as usize;
-            Vec3::new(
-                mesh.positions[k],
-                mesh.positions[k + 1],
-                mesh.positions[k + 2],
-            )
-        };
-        let mut start = 0usize;
-        let arities: Vec<u32> = if mesh.face_arities.is_empty() {
-            vec![3; mesh.indices.len() / 3]
-        } else {
-            mesh.face_arities.clone()
-        };
-        for arity in arities {
-            let face = &mesh.indices[start..start + arity as usize];
-            start += arity as usize;
-            builder.face(
-                &model.name,
-                face.iter().map(|&i| position(i)).collect(),
-                material,
-            );
-        }
-    }
-    builder
-        .build()
-        .map_err(|e| locate_scene_error(path, &mtl_files, e))
-}
+    // Libraries first, wherever their `mtllib` lines are, so `usemtl` finds every material.
+    let libraries = load_libraries(path, text, &mtl_source, &mut builder)?;
+    let mut positions: Vec<Vec3> = Vec::new();
+    let mut group = String::from("default");
+    // The material of the next faces: `None` before any `usemtl`.
+    let mut current: Option<MaterialId> = None;
+    let mut default_id: Option<MaterialId> = None;
+    // Unknown material names: (name, first line, faces using it); the one in use, if any.
+    let mut unknown: Vec<(String, usize, usize)> = Vec::new();
+    let mut current_unknown: Option<usize> = None;
+    let mut faces_without_material = 0usize;
+    // The line of each face, to locate the builder's errors.
+    let mut face_lines: Vec<usize> = Vec::new();
 
-/// Checks each `v` and `f` line so that malformed input is reported with its line.
-fn check_lines(path: &Path, text: &str) -> Result<(), LoadError> {
-    let mut vertices = 0i64;
     for (n, line) in text.lines().enumerate() {
         let line_no = n + 1;
-        let mut tokens = line.split_whitespace();
         let bad = |what: &str| {
             LoadError::parse(path, Some(line_no), &format!("{what}: '{}'", line.trim()))
         };
-        match tokens.next() {
-            Some("v") => {
-                let coords: Vec<&str> = tokens.collect();
-                if coords.len() < 3 {
+        let mut tokens = line.split_whitespace();
+        let Some(keyword) = tokens.next() else {
+            continue;
+        };
+        // Words after a `#` are a comment.
+        let args: Vec<&str> = tokens.take_while(|t| !t.starts_with('#')).collect();
+        let rest = || line.trim_start()[keyword.len()..].trim();
+        match keyword {
+            "v" => {
+                if args.len() < 3 {
                     return Err(bad("vertex needs 3 coordinates"));
                 }
-                for c in &coords[..3] {
-                    match c.parse::<f32>() {
-                        Ok(x) if x.is_finite() => {}
-                        Ok(_) => return Err(bad("non-finite vertex coordinate")),
-                        Err(_) => return Err(bad("malformed vertex coordinate")),
-                    }
+                let mut c = [0.0f32; 4];
+                for (k, a) in args.iter().take(3).enumerate() {
+                    c[k] = a
+                        .parse::<f32>()
+                        .map_err(|_| bad("malformed vertex coordinate"))?;
                 }
-                vertices += 1;
+                let mut v = Vec3::new(c[0], c[1], c[2]);
+                if args.len() == 4 {
+                    // x y z w: homogeneous coordinates (more values are colours, ignored).
+                    let w: f32 = args[3]
+                        .parse()
+                        .map_err(|_| bad("malformed vertex weight"))?;
+                    if !(w.is_finite() && w != 0.0) {
+                        return Err(bad("vertex weight must be finite and non-zero"));
+                    }
+                    v /= w;
+                }
+                if !v.is_finite() {
+                    return Err(bad("non-finite vertex coordinate"));
+                }
+                positions.push(v);
             }
-            Some("f") => {
-                let refs: Vec<&str> = tokens.collect();
-                if refs.len() < 3 {
+            "f" => {
+                if args.len() < 3 {
                     return Err(bad("face needs at least 3 vertices"));
                 }
-                for r in refs {
-                    let index = r.split('/').next().unwrap_or("");
-                    let i: i64 = index.parse().map_err(|_| bad("malformed face index"))?;
-                    let resolved = if i < 0 { vertices + i + 1 } else { i };
-                    if i == 0 || resolved < 1 || resolved > vertices {
+                let mut vertices = Vec::with_capacity(args.len());
+                for a in &args {
+                    let field = a.split('/').next().unwrap_or("");
+                    let i: i64 = field.parse().map_err(|_| bad("malformed face index"))?;
+                    let count = positions.len() as i64;
+                    // OBJ counts from 1; negative indices count back from the latest vertex.
+                    let resolved = if i < 0 { count + i } else { i - 1 };
+                    if i == 0 || !(0..count).contains(&resolved) {
+                        let range = if i < 0 { "-1..=-" } else { "1..=" };
                         return Err(bad(&format!(
-                            "face index {i} out of range (1..={vertices} vertices so far)"
+                            "face index {i} out of range ({range}{count} with {count} vertices \
+                             so far)"
                         )));
                     }
+                    vertices.push(positions[resolved as usize]);
                 }
+                let material = match current {
+                    Some(id) => {
+                        if let Some(u) = current_unknown {
+                            unknown[u].2 += 1;
+                        }
+                        id
+                    }
+                    None => {
+                        faces_without_material += 1;
+                        *default_id.get_or_insert_with(|| builder.material(default_material()))
+                    }
+                };
+                builder.face(&group, vertices, material);
+                face_lines.push(line_no);
+            }
+            "o" | "g" => {
+                group = match rest() {
+                    "" => "default".to_string(),
+                    name => name.to_string(),
+                };
+            }
+            "usemtl" => {
+                let name = rest();
+                if name.is_empty() {
+                    return Err(bad("usemtl needs a material name"));
+                }
+                current_unknown = None;
+                current = Some(match libraries.by_name.get(name) {
+                    Some(&id) => id,
+                    None => {
+                        let u = match unknown.iter().position(|(n, _, _)| n == name) {
+                            Some(u) => u,
+                            None => {
+                                unknown.push((name.to_string(), line_no, 0));
+                                unknown.len() - 1
+                            }
+                        };
+                        current_unknown = Some(u);
+                        *default_id.get_or_insert_with(|| builder.material(default_material()))
+                    }
+                });
             }
             _ => {}
         }
     }
-    Ok(())
+
+    let default = format!(
+        "the default material (grey reflectance {})",
+        DEFAULT_REFLECTANCE[0]
+    );
+    for (name, line, faces) in &unknown {
+        builder.warning(format!(
+            "{}:{line}: unknown material '{name}' ({faces} faces): using {default}",
+            path.display()
+        ));
+    }
+    if faces_without_material > 0 {
+        builder.warning(format!(
+            "{}: {faces_without_material} faces come before any usemtl: using {default}",
+            path.display()
+        ));
+    }
+    builder
+        .build()
+        .map_err(|e| locate_scene_error(path, &libraries.files, &face_lines, e))
 }
 
-/// Adds the MTL file and line to a material error, where the material can be found.
-fn locate_scene_error(path: &Path, mtl_files: &[(PathBuf, String)], e: SceneError) -> LoadError {
-    if let SceneError::Material { material, message } = &e {
-        let keyword = if message.contains("(Kd)") { "Kd" } else { "Ke" };
-        for (p, text) in mtl_files {
-            let mut inside = false;
-            for (n, line) in text.lines().enumerate() {
-                let mut t = line.split_whitespace();
-                match t.next() {
-                    Some("newmtl") => inside = t.next() == Some(material.as_str()),
-                    Some(k) if inside && k == keyword => {
-                        return LoadError::parse(p, Some(n + 1), &e.to_string())
+/// Reads every material library named on `mtllib` lines, in order, into the builder.
+fn load_libraries(
+    path: &Path,
+    text: &str,
+    mtl_source: &impl Fn(&Path) -> Result<(PathBuf, String), LoadError>,
+    builder: &mut SceneBuilder,
+) -> Result<Libraries, LoadError> {
+    let mut libraries = Libraries {
+        files: Vec::new(),
+        by_name: HashMap::new(),
+    };
+    let mut first_file: HashMap<String, PathBuf> = HashMap::new();
+    let mut requested: Vec<String> = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let trimmed = line.trim();
+        if trimmed.split_whitespace().next() != Some("mtllib") {
+            continue;
+        }
+        let rest = trimmed["mtllib".len()..].trim();
+        // Several names are separated by spaces; a single name may contain spaces too.
+        let whole = (rest.contains(char::is_whitespace) && mtl_source(Path::new(rest)).is_ok())
+            .then(|| vec![rest]);
+        for file in whole.unwrap_or_else(|| rest.split_whitespace().collect()) {
+            if requested.iter().any(|r| r == file) {
+                continue;
+            }
+            requested.push(file.to_string());
+            let (mtl_path, mtl) = match mtl_source(Path::new(file)) {
+                Ok(found) => found,
+                Err(LoadError::Io { path: p, source }) => {
+                    builder.warning(format!(
+                        "{}:{}: material library {} cannot be read ({source}): its materials \
+                         are replaced by the default material",
+                        path.display(),
+                        n + 1,
+                        p.display()
+                    ));
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            let (materials, _) = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(&mtl)))
+                .map_err(|e| LoadError::parse(&mtl_path, None, &format!("malformed MTL: {e}")))?;
+            for m in materials {
+                if let Some(first) = first_file.get(&m.name) {
+                    builder.warning(format!(
+                        "{}: material '{}' is defined again (first in {}): the first definition \
+                         is used",
+                        mtl_path.display(),
+                        m.name,
+                        first.display()
+                    ));
+                    continue;
+                }
+                let id = builder.material(Material {
+                    name: m.name.clone(),
+                    reflectance: m.diffuse.unwrap_or([0.0; 3]),
+                    emission: m.emissive.unwrap_or([0.0; 3]),
+                });
+                first_file.insert(m.name.clone(), mtl_path.clone());
+                libraries.by_name.insert(m.name, id);
+            }
+            libraries.files.push((mtl_path, mtl));
+        }
+    }
+    Ok(libraries)
+}
+
+/// Adds the file and line to a scene error: a face's line in the OBJ, or the MTL line of a
+/// bad material value.
+fn locate_scene_error(
+    path: &Path,
+    mtl_files: &[(PathBuf, String)],
+    face_lines: &[usize],
+    e: SceneError,
+) -> LoadError {
+    match &e {
+        SceneError::Face { face, .. } => {
+            return LoadError::parse(path, face_lines.get(*face).copied(), &e.to_string());
+        }
+        SceneError::Material { material, message } => {
+            let keyword = if message.contains("(Kd)") { "Kd" } else { "Ke" };
+            for (p, text) in mtl_files {
+                let mut inside = false;
+                for (n, line) in text.lines().enumerate() {
+                    let mut t = line.split_whitespace();
+                    match t.next() {
+                        Some("newmtl") => inside = t.next() == Some(material.as_str()),
+                        Some(k) if inside && k == keyword => {
+                            return LoadError::parse(p, Some(n + 1), &e.to_string())
+                        }
+                        _ => {}
                     }
-                    _ => {}
                 }
             }
         }
+        _ => {}
     }
     LoadError::Scene {
         path: path.to_path_buf(),
@@ -205,14 +309,34 @@ fn locate_scene_error(path: &Path, mtl_files: &[(PathBuf, String)], e: SceneErro
 mod tests {
     use super::*;
 
-    fn parse_str(obj: &str, mtl: &str) -> Result<Scene, LoadError> {
-        let mtl = mtl.to_string();
+    /// Parses `obj` with MTL files from `(name, text)` pairs; other names are missing files.
+    fn parse_with(obj: &str, mtls: &[(&str, &str)]) -> Result<Scene, LoadError> {
+        let mtls: Vec<(String, String)> = mtls
+            .iter()
+            .map(|(n, t)| (n.to_string(), t.to_string()))
+            .collect();
         parse(Path::new("t.obj"), obj, "t", |p| {
-            Ok((p.to_path_buf(), mtl.clone()))
+            let name = p.to_string_lossy();
+            match mtls.iter().find(|(n, _)| *n == name) {
+                Some((_, t)) => Ok((p.to_path_buf(), t.clone())),
+                None => Err(LoadError::io(
+                    p,
+                    std::io::Error::new(std::io::ErrorKind::NotFound, "not found"),
+                )),
+            }
         })
     }
 
+    fn parse_str(obj: &str, mtl: &str) -> Result<Scene, LoadError> {
+        parse_with(obj, &[("t.mtl", mtl)])
+    }
+
     const MTL: &str = "newmtl w\nKd 0.5 0.5 0.5\nKe 1 1 1\n";
+    const SQUARE: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n";
+
+    fn reflectance_of(s: &Scene, polygon: usize) -> [f32; 3] {
+        s.material_of(&s.polygons[polygon]).reflectance
+    }
 
     #[test]
     fn reads_polygons_and_materials() {
@@ -225,6 +349,7 @@ mod tests {
         assert_eq!(s.polygons[0].vertices.len(), 4);
         assert_eq!(s.materials[0].emission, [1.0; 3]);
         assert!((s.polygons[0].normal() - Vec3::Z).length() < 1e-6);
+        assert!(s.report.warnings.is_empty(), "{:?}", s.report.warnings);
     }
 
     #[test]
@@ -239,6 +364,180 @@ mod tests {
         assert!(e.contains("t.obj:4") && e.contains("out of range"), "{e}");
         let e = parse_str("v 0 0 nan\n", MTL).unwrap_err().to_string();
         assert!(e.contains("t.obj:1") && e.contains("non-finite"), "{e}");
+        let e = parse_str("v 0 0 1e39\n", MTL).unwrap_err().to_string();
+        assert!(e.contains("t.obj:1") && e.contains("non-finite"), "{e}");
+        let e = parse_str("v 0 0 1 0\n", MTL).unwrap_err().to_string();
+        assert!(e.contains("t.obj:1") && e.contains("weight"), "{e}");
+        let e = parse_str("v 0 0 0\nv 1 0 0\nf 1 2\n", MTL)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("t.obj:3") && e.contains("at least 3"), "{e}");
+        let e = parse_str("usemtl\n", MTL).unwrap_err().to_string();
+        assert!(e.contains("t.obj:1") && e.contains("usemtl"), "{e}");
+    }
+
+    #[test]
+    fn negative_indices_count_back_and_zero_or_beyond_is_an_error_at_its_line() {
+        // Relative references to the four latest vertices, after an unrelated one.
+        let s = parse_str(
+            &format!("mtllib t.mtl\nusemtl w\nv 5 5 5\n{SQUARE}f -4 -3 -2 -1\nf 2 3 -1\n"),
+            MTL,
+        )
+        .unwrap();
+        assert_eq!(s.polygons.len(), 2);
+        assert_eq!(
+            s.polygons[0].vertices,
+            vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y]
+        );
+        assert_eq!(s.polygons[1].vertices, vec![Vec3::ZERO, Vec3::X, Vec3::Y]);
+        for (face, line) in [("f 0 1 2", 5), ("f -5 -1 -2", 5), ("f 1 2 x", 5)] {
+            let e = parse_str(&format!("{SQUARE}{face}\n"), MTL)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(&format!("t.obj:{line}")), "{face}: {e}");
+        }
+        let e = parse_str(&format!("{SQUARE}f -5 -1 -2\n"), MTL)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("face index -5 out of range (-1..=-4"), "{e}");
+    }
+
+    #[test]
+    fn homogeneous_coordinates_are_divided_and_comments_skipped() {
+        let s = parse_str(
+            "mtllib t.mtl\nusemtl w\nv 0 0 0 # origin\nv 2 0 0 2\nv 0 4 0 4\nf 1 2 3 # tri\n",
+            MTL,
+        )
+        .unwrap();
+        assert_eq!(s.polygons[0].vertices, vec![Vec3::ZERO, Vec3::X, Vec3::Y]);
+    }
+
+    #[test]
+    fn several_libraries_on_one_line_and_on_several_lines() {
+        let obj = format!(
+            "mtllib a.mtl b.mtl\nmtllib c.mtl\n{SQUARE}usemtl red\nf 1 2 3\nusemtl green\n\
+             f 1 3 4\nusemtl light\nf 4 3 2 1\n"
+        );
+        let s = parse_with(
+            &obj,
+            &[
+                ("a.mtl", "newmtl red\nKd 0.6 0.1 0.1\n"),
+                ("b.mtl", "newmtl green\nKd 0.1 0.6 0.1\n"),
+                ("c.mtl", "newmtl light\nKd 0 0 0\nKe 2 2 2\n"),
+            ],
+        )
+        .unwrap();
+        assert_eq!(reflectance_of(&s, 0), [0.6, 0.1, 0.1]);
+        assert_eq!(reflectance_of(&s, 1), [0.1, 0.6, 0.1]);
+        assert_eq!(s.material_of(&s.polygons[2]).emission, [2.0; 3]);
+        assert!(s.report.warnings.is_empty(), "{:?}", s.report.warnings);
+        // A name defined twice: the first definition is used, with a warning.
+        let s = parse_with(
+            &obj,
+            &[
+                ("a.mtl", "newmtl red\nKd 0.6 0.1 0.1\n"),
+                (
+                    "b.mtl",
+                    "newmtl green\nKd 0.1 0.6 0.1\nnewmtl red\nKd 0.2 0.2 0.2\n",
+                ),
+                ("c.mtl", "newmtl light\nKd 0 0 0\nKe 2 2 2\n"),
+            ],
+        )
+        .unwrap();
+        assert_eq!(reflectance_of(&s, 0), [0.6, 0.1, 0.1]);
+        assert!(
+            s.report
+                .warnings
+                .iter()
+                .any(|w| w.contains("'red' is defined again")),
+            "{:?}",
+            s.report.warnings
+        );
+    }
+
+    #[test]
+    fn missing_library_and_unknown_material_warn_and_use_the_default() {
+        let obj = format!(
+            "mtllib missing.mtl t.mtl\n{SQUARE}usemtl w\nf 1 2 3\nusemtl paint\nf 1 3 4\n\
+             f 4 3 1\nusemtl gone\nf 2 3 4\n"
+        );
+        let s = parse_with(&obj, &[("t.mtl", MTL)]).unwrap();
+        let w = &s.report.warnings;
+        assert!(
+            w.iter().any(|w| w.contains("t.obj:1")
+                && w.contains("missing.mtl")
+                && w.contains("cannot be read")),
+            "{w:?}"
+        );
+        assert!(
+            w.iter()
+                .any(|w| w.contains("t.obj:8") && w.contains("'paint' (2 faces)")),
+            "{w:?}"
+        );
+        assert!(w
+            .iter()
+            .any(|w| w.contains("t.obj:11") && w.contains("'gone' (1 faces)")));
+        // The material from the library that exists, the default for the others.
+        assert_eq!(s.material_of(&s.polygons[0]).name, "w");
+        for p in &s.polygons[1..] {
+            assert_eq!(s.material_of(p).name, "default");
+            assert_eq!(s.material_of(p).reflectance, DEFAULT_REFLECTANCE);
+        }
+        // No library at all: every face gets the default material, which does not emit.
+        let s = parse_with(&format!("usemtl w\n{SQUARE}f 1 2 3\n"), &[]);
+        assert!(matches!(
+            s,
+            Err(LoadError::Scene {
+                source: SceneError::NoEmitter,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn groups_and_objects_become_scene_groups() {
+        // Two faces sharing an edge, with one material, are one surface only in one group.
+        let obj = format!(
+            "mtllib t.mtl\nusemtl w\n{SQUARE}v 2 0 0\nv 2 1 0\n\
+             o table\nf 1 2 3 4\ng top\nf 2 5 6 3\ng table\nf 1 3 4\n"
+        );
+        let s = parse_str(&obj, MTL).unwrap();
+        let names: Vec<&str> = s
+            .polygons
+            .iter()
+            .map(|p| s.surfaces[p.surface as usize].name.as_str())
+            .collect();
+        assert_eq!(names, vec!["table", "top", "table"]);
+        assert_ne!(s.polygons[0].surface, s.polygons[1].surface);
+        let s = parse_str(
+            &format!("mtllib t.mtl\nusemtl w\n{SQUARE}v 2 0 0\nv 2 1 0\nf 1 2 3 4\nf 2 5 6 3\n"),
+            MTL,
+        )
+        .unwrap();
+        assert_eq!(s.surfaces.len(), 1);
+        assert_eq!(s.surfaces[0].name, "default");
+    }
+
+    #[test]
+    fn ngons_are_triangulated_and_self_intersecting_ones_name_their_line() {
+        // An L-shaped hexagon, concave at (1, 1).
+        let l = "v 0 0 0\nv 2 0 0\nv 2 1 0\nv 1 1 0\nv 1 2 0\nv 0 2 0\n";
+        let s = parse_str(&format!("mtllib t.mtl\nusemtl w\n{l}f 1 2 3 4 5 6\n"), MTL).unwrap();
+        assert_eq!(s.report.nonconvex_triangulated, 1);
+        assert_eq!(s.polygons.len(), 4);
+        assert!((s.total_area() - 3.0).abs() < 1e-6);
+        let e = parse_str(
+            &format!("mtllib t.mtl\nusemtl w\n{l}\nf 1 2 3 4 5 6\nf 1 3 2 4\n"),
+            MTL,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("t.obj:11")
+                && e.contains("face 1 (default)")
+                && e.contains("self-intersecting"),
+            "{e}"
+        );
     }
 
     #[test]

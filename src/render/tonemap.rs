@@ -68,6 +68,17 @@ pub fn srgb_encode(linear: f32) -> f32 {
     }
 }
 
+/// The inverse of [`srgb_encode`]: the linear value of an sRGB-encoded one in [0, 1].
+pub fn srgb_decode(encoded: f32) -> f32 {
+    let c = encoded as f64;
+    let linear = if c <= 0.040_45 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    };
+    linear as f32
+}
+
 /// One channel: scale, clamp, encode, quantize. NaN gives 0.
 pub fn to_srgb8(linear: f32, exposure: f32) -> u8 {
     let v = (linear * exposure).clamp(0.0, 1.0);
@@ -108,6 +119,12 @@ mod tests {
         assert_eq!(to_srgb8(-1.0, 1.0), 0);
         assert_eq!(to_srgb8(f32::NAN, 1.0), 0);
         assert_eq!(to_srgb8(0.25, 2.0), 188);
+        // Decoding inverts encoding at every 8-bit code; code 188 is linear 0.502886.
+        for c in 0..=255u8 {
+            assert_eq!(to_srgb8(srgb_decode(c as f32 / 255.0), 1.0), c);
+        }
+        assert!((srgb_decode(188.0 / 255.0) - 0.502_886).abs() < 1e-6);
+        assert!((srgb_decode(0.461_356) - 0.18).abs() < 1e-5);
     }
 
     #[test]

@@ -6,19 +6,44 @@
 //! vertices run counter-clockwise (right-hand rule normal): only the front side emits and
 //! reflects, both sides block light.
 //!
+//! Input faces (from files or built-in scenes, through [`SceneBuilder`]) become polygons
+//! after a cleaning pass that every input path shares: non-finite coordinates are rejected
+//! with the face and its group; repeated vertices are merged and degenerate faces (within
+//! [`LENGTH_TOLERANCE`] times the scene's diagonal of a line) dropped and counted; non-planar
+//! convex faces are split into triangle fans; non-convex faces are triangulated by ear
+//! clipping in their plane and self-intersecting ones rejected; coincident duplicate faces
+//! are counted and warned about. Every polygon of a [`Scene`] is therefore planar and convex.
+//! What was done is in the [`SceneReport`].
+//!
 //! Polygons are grouped into *surfaces*: edge-connected polygons of one input group with one
 //! material and normals within the crease angle. Radiosity is interpolated within a surface
 //! and never across surfaces, so walls meeting at a corner keep their own values.
 
 mod builtin;
+mod clean;
 pub mod generate;
 mod surfaces;
+mod triangulate;
 
 pub use builtin::{builtin, builtin_names, cornell_box};
+pub use clean::LENGTH_TOLERANCE;
 
 use crate::render::Camera;
-use glam::Vec3;
+use glam::{DVec3, Vec3};
+use std::collections::HashMap;
 use std::f32::consts::PI;
+
+/// Reflectance of the material given to faces that name none (or an unknown one), linear RGB.
+pub const DEFAULT_REFLECTANCE: [f32; 3] = [0.5; 3];
+
+/// The material for faces without one: grey [`DEFAULT_REFLECTANCE`], no emission.
+pub fn default_material() -> Material {
+    Material {
+        name: "default".into(),
+        reflectance: DEFAULT_REFLECTANCE,
+        emission: [0.0; 3],
+    }
+}
 
 /// Index of a material in [`Scene::materials`].
 pub type MaterialId = u32;
@@ -107,11 +132,19 @@ pub struct Scene {
 pub struct SceneReport {
     /// Input faces read.
     pub input_faces: usize,
-    /// Degenerate (zero-area) faces dropped.
+    /// Degenerate faces dropped: every vertex within the length tolerance
+    /// ([`LENGTH_TOLERANCE`] times the scene's diagonal) of one line, which covers repeated
+    /// points, zero area and collinear slivers.
     pub degenerate_dropped: usize,
-    /// Non-planar faces split into triangles.
+    /// Non-planar convex faces split into a fan of triangles.
     pub nonplanar_split: usize,
-    /// Warnings (high reflectance and the like), also logged.
+    /// Non-convex faces (planar or not) triangulated by ear clipping.
+    pub nonconvex_triangulated: usize,
+    /// Faces that coincide with an earlier face (same vertices, either winding); kept, and
+    /// warned about.
+    pub duplicate_faces: usize,
+    /// Warnings (missing material files, high reflectance, duplicate faces and the like),
+    /// also logged.
     pub warnings: Vec<String>,
 }
 
@@ -154,7 +187,9 @@ pub struct SceneBuilder {
     materials: Vec<Material>,
     faces: Vec<(Vec<Vec3>, MaterialId, u32)>,
     groups: Vec<String>,
+    group_ids: HashMap<String, u32>,
     camera: Option<Camera>,
+    warnings: Vec<String>,
 }
 
 /// Angle between polygon normals above which two polygons are different surfaces.
@@ -175,16 +210,29 @@ impl SceneBuilder {
         (self.materials.len() - 1) as MaterialId
     }
 
-    /// Adds a face (counter-clockwise seen from the front) in a named group.
+    /// Adds a face (counter-clockwise seen from the front) in a named group. Faces are
+    /// numbered from 0 in the order they are added; errors name them so.
     pub fn face(&mut self, group: &str, vertices: Vec<Vec3>, material: MaterialId) {
-        let g = match self.groups.iter().position(|n| n == group) {
-            Some(g) => g,
+        let g = match self.group_ids.get(group) {
+            Some(&g) => g,
             None => {
                 self.groups.push(group.to_string());
-                self.groups.len() - 1
+                let g = (self.groups.len() - 1) as u32;
+                self.group_ids.insert(group.to_string(), g);
+                g
             }
         };
-        self.faces.push((vertices, material, g as u32));
+        self.faces.push((vertices, material, g));
+    }
+
+    /// Number of faces added so far.
+    pub fn face_count(&self) -> usize {
+        self.faces.len()
+    }
+
+    /// Records a warning about the input for the scene's report (logged when built).
+    pub fn warning(&mut self, message: impl Into<String>) {
+        self.warnings.push(message.into());
     }
 
     /// Sets the scene's camera.
@@ -192,37 +240,85 @@ impl SceneBuilder {
         self.camera = Some(camera);
     }
 
-    /// Validates materials and faces and groups polygons into surfaces.
+    /// Validates materials and faces, cleans the geometry (see the `clean` steps: repeated
+    /// vertices merged, degenerate faces dropped, non-planar and non-convex faces split,
+    /// duplicates counted) and groups polygons into surfaces.
     pub fn build(self) -> Result<Scene, SceneError> {
+        let SceneBuilder {
+            name,
+            materials,
+            faces,
+            groups: group_names,
+            camera,
+            warnings,
+            ..
+        } = self;
         let mut report = SceneReport {
-            input_faces: self.faces.len(),
+            input_faces: faces.len(),
+            warnings,
             ..Default::default()
         };
-        for m in &self.materials {
+        for m in &materials {
             validate_material(m, &mut report.warnings)?;
         }
-        let mut polygons = Vec::new();
-        let mut groups = Vec::new();
-        for (index, (vertices, material, group)) in self.faces.into_iter().enumerate() {
-            let group_name = &self.groups[group as usize];
-            let face_error = |message: String| SceneError::Face {
-                face: index,
-                group: group_name.clone(),
-                message,
-            };
+        let face_error = |index: usize, group: u32, message: String| SceneError::Face {
+            face: index,
+            group: group_names[group as usize].clone(),
+            message,
+        };
+        // Validate every face first: the length tolerance depends on the whole scene.
+        let mut lo = DVec3::INFINITY;
+        let mut hi = DVec3::NEG_INFINITY;
+        for (index, (vertices, material, group)) in faces.iter().enumerate() {
             if vertices.len() < 3 {
-                return Err(face_error(format!("{} vertices (need 3)", vertices.len())));
+                let message = format!("{} vertices (need 3)", vertices.len());
+                return Err(face_error(index, *group, message));
             }
-            if let Some(v) = vertices.iter().find(|v| !v.is_finite()) {
-                return Err(face_error(format!("non-finite vertex {v}")));
+            if let Some((k, v)) = vertices.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                let message = format!("vertex {} is not finite: {v}", k + 1);
+                return Err(face_error(index, *group, message));
             }
-            if material as usize >= self.materials.len() {
-                return Err(face_error(format!("unknown material {material}")));
+            if *material as usize >= materials.len() {
+                let message = format!("unknown material {material}");
+                return Err(face_error(index, *group, message));
             }
-            for part in split_face(vertices, &mut report) {
-                if let Err(message) = check_convex(&part) {
-                    return Err(face_error(message));
+            for v in vertices {
+                lo = lo.min(v.as_dvec3());
+                hi = hi.max(v.as_dvec3());
+            }
+        }
+        let diagonal = if faces.is_empty() {
+            0.0
+        } else {
+            (hi - lo).length()
+        };
+        let tol = (LENGTH_TOLERANCE * diagonal).max(f64::MIN_POSITIVE);
+        let mut duplicates = clean::Duplicates::new(tol, faces.len());
+        let mut cleaned = clean::Cleaned::default();
+        let mut polygons = Vec::with_capacity(faces.len());
+        let mut groups = Vec::with_capacity(faces.len());
+        for (index, (vertices, material, group)) in faces.into_iter().enumerate() {
+            clean::clean(&vertices, tol, &mut cleaned);
+            let split = clean::split(&cleaned, tol).map_err(|m| face_error(index, group, m))?;
+            let parts = match split {
+                clean::Split::Degenerate => {
+                    report.degenerate_dropped += 1;
+                    continue;
                 }
+                // Most faces lose no vertex: keep their own storage.
+                clean::Split::Convex if cleaned.points.len() == vertices.len() => vec![vertices],
+                clean::Split::Convex => vec![cleaned.points.iter().map(|p| p.as_vec3()).collect()],
+                clean::Split::Fan(parts) => {
+                    report.nonplanar_split += 1;
+                    parts
+                }
+                clean::Split::Triangulated(parts) => {
+                    report.nonconvex_triangulated += 1;
+                    parts
+                }
+            };
+            duplicates.add(&cleaned.points);
+            for part in parts {
                 polygons.push(Polygon {
                     vertices: part,
                     material,
@@ -231,25 +327,33 @@ impl SceneBuilder {
                 groups.push(group);
             }
         }
+        let (duplicate_faces, reversed) = duplicates.count();
+        report.duplicate_faces = duplicate_faces;
+        if duplicate_faces > 0 {
+            report.warnings.push(format!(
+                "{duplicate_faces} faces coincide with an earlier face ({reversed} of them with \
+                 the opposite winding): coincident faces block each other's light"
+            ));
+        }
         if polygons.is_empty() {
             return Err(SceneError::Empty);
         }
         if !polygons
             .iter()
-            .any(|p| self.materials[p.material as usize].is_emitter())
+            .any(|p| materials[p.material as usize].is_emitter())
         {
             return Err(SceneError::NoEmitter);
         }
-        let surfaces = surfaces::assign(&mut polygons, &groups, &self.groups);
+        let surfaces = surfaces::assign(&mut polygons, &groups, &group_names);
         for w in &report.warnings {
             tracing::warn!("{w}");
         }
         Ok(Scene {
-            name: self.name,
-            materials: self.materials,
+            name,
+            materials,
             polygons,
             surfaces,
-            camera: self.camera,
+            camera,
             report,
         })
     }
@@ -314,70 +418,18 @@ fn validate_material(m: &Material, warnings: &mut Vec<String>) -> Result<(), Sce
     Ok(())
 }
 
-/// Twice the signed area vector of a polygon (Newell's method).
+/// Twice the signed area vector of a polygon (Newell's method), computed in f64 relative
+/// to the first vertex so that small polygons far from the origin keep their precision.
 pub fn newell(vertices: &[Vec3]) -> Vec3 {
-    let mut n = Vec3::ZERO;
-    for (i, a) in vertices.iter().enumerate() {
-        let b = vertices[(i + 1) % vertices.len()];
-        n += a.cross(b);
+    let Some(first) = vertices.first() else {
+        return Vec3::ZERO;
+    };
+    let o = first.as_dvec3();
+    let mut n = DVec3::ZERO;
+    for k in 1..vertices.len().saturating_sub(1) {
+        n += (vertices[k].as_dvec3() - o).cross(vertices[k + 1].as_dvec3() - o);
     }
-    n
-}
-
-/// Drops degenerate faces and splits non-planar ones into a triangle fan from the first
-/// vertex (the OBJ reading of a warped quad).
-fn split_face(vertices: Vec<Vec3>, report: &mut SceneReport) -> Vec<Vec<Vec3>> {
-    let vertices = dedup_vertices(vertices);
-    let n = newell(&vertices);
-    let size = vertices
-        .iter()
-        .map(|v| (*v - vertices[0]).length())
-        .fold(0.0f32, f32::max);
-    // Area below (1e-6 * extent)^2 is rounding noise, not geometry.
-    if vertices.len() < 3 || n.length() <= 2.0 * (1e-6 * size).powi(2).max(f32::MIN_POSITIVE) {
-        report.degenerate_dropped += 1;
-        return Vec::new();
-    }
-    let unit = n.normalize();
-    let planar = vertices
-        .iter()
-        .all(|v| (*v - vertices[0]).dot(unit).abs() <= 1e-5 * size);
-    if planar {
-        return vec![vertices];
-    }
-    report.nonplanar_split += 1;
-    (1..vertices.len() - 1)
-        .map(|k| vec![vertices[0], vertices[k], vertices[k + 1]])
-        .filter(|t| newell(t).length() > 0.0)
-        .collect()
-}
-
-/// Removes consecutive repeated vertices (including last == first).
-fn dedup_vertices(mut v: Vec<Vec3>) -> Vec<Vec3> {
-    v.dedup();
-    while v.len() > 1 && v.first() == v.last() {
-        v.pop();
-    }
-    v
-}
-
-fn check_convex(vertices: &[Vec3]) -> Result<(), String> {
-    if vertices.len() == 3 {
-        return Ok(());
-    }
-    let n = newell(vertices);
-    for i in 0..vertices.len() {
-        let a = vertices[i];
-        let b = vertices[(i + 1) % vertices.len()];
-        let c = vertices[(i + 2) % vertices.len()];
-        if (b - a).cross(c - b).dot(n) < -1e-9 * n.length_squared() {
-            return Err(format!(
-                "non-convex polygon with {} vertices (not supported: split it into convex parts)",
-                vertices.len()
-            ));
-        }
-    }
-    Ok(())
+    n.as_vec3()
 }
 
 /// A builder holding one grey emitting material and the unit square in the z = 0 plane
@@ -455,16 +507,201 @@ mod tests {
         assert_eq!(s.polygons[0].surface, s.polygons[1].surface);
     }
 
+    /// A polygon given in plane coordinates, placed on a tilted plane away from the origin,
+    /// with its unit normal and the map back to plane coordinates.
+    fn tilted(v: &[(f32, f32)]) -> (Vec<Vec3>, Vec3, impl Fn(Vec3) -> (f32, f32)) {
+        let origin = Vec3::new(3.0, -2.0, 5.0);
+        let (e1, e2) = (Vec3::new(0.8, 0.0, 0.6), Vec3::Y);
+        let placed = v.iter().map(|&(x, y)| origin + x * e1 + y * e2).collect();
+        (placed, e1.cross(e2), move |p: Vec3| {
+            ((p - origin).dot(e1), (p - origin).dot(e2))
+        })
+    }
+
+    /// Even-odd point-in-polygon test in plane coordinates.
+    fn inside(poly: &[(f32, f32)], (x, y): (f32, f32)) -> bool {
+        let mut c = false;
+        for i in 0..poly.len() {
+            let ((ax, ay), (bx, by)) = (poly[i], poly[(i + 1) % poly.len()]);
+            if (ay > y) != (by > y) && x < ax + (y - ay) / (by - ay) * (bx - ax) {
+                c = !c;
+            }
+        }
+        c
+    }
+
     #[test]
-    fn rejects_nonconvex() {
+    fn triangulates_l_and_u_shaped_ngons_inside_with_their_area_and_normal() {
+        let l = [
+            (0.0, 0.0),
+            (2.0, 0.0),
+            (2.0, 1.0),
+            (1.0, 1.0),
+            (1.0, 2.0),
+            (0.0, 2.0),
+        ];
+        let u = [
+            (0.0, 0.0),
+            (3.0, 0.0),
+            (3.0, 2.0),
+            (2.0, 2.0),
+            (2.0, 1.0),
+            (1.0, 1.0),
+            (1.0, 2.0),
+            (0.0, 2.0),
+        ];
+        for (shape, exact) in [(&l[..], 3.0), (&u[..], 5.0)] {
+            let mut b = SceneBuilder::new("t");
+            let m = b.material(white());
+            let (placed, normal, to_plane) = tilted(shape);
+            b.face("g", placed.clone(), m);
+            let s = b.build().unwrap();
+            assert_eq!(s.report.nonconvex_triangulated, 1);
+            assert_eq!(s.polygons.len(), shape.len() - 2);
+            let total: f64 = s.polygons.iter().map(|p| p.area() as f64).sum();
+            assert!((total - exact).abs() < 1e-5, "area {total} vs {exact}");
+            for p in &s.polygons {
+                assert_eq!(p.vertices.len(), 3);
+                assert!(p.vertices.iter().all(|v| placed.contains(v)));
+                assert!(p.normal().dot(normal) > 1.0 - 1e-6, "{:?}", p.normal());
+                // The centroid and the edge midpoints lie inside: no triangle covers a notch.
+                let c = p.vertices.iter().sum::<Vec3>() / 3.0;
+                assert!(inside(shape, to_plane(c)), "centroid of {:?}", p.vertices);
+                for k in 0..3 {
+                    let mid = 0.5 * (p.vertices[k] + p.vertices[(k + 1) % 3]);
+                    let (x, y) = to_plane(mid);
+                    // Nudge towards the centroid: midpoints of outer edges lie on the boundary.
+                    let (cx, cy) = to_plane(c);
+                    let q = (x + 1e-3 * (cx - x), y + 1e-3 * (cy - y));
+                    assert!(inside(shape, q), "edge midpoint of {:?}", p.vertices);
+                }
+            }
+            // All triangles of the n-gon form one surface.
+            assert_eq!(s.surfaces.len(), 1);
+        }
+    }
+
+    #[test]
+    fn convex_ngons_stay_whole() {
         let mut b = SceneBuilder::new("t");
         let m = b.material(white());
-        let v = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (1.0, 0.5), (0.0, 2.0)];
+        let hexagon: Vec<(f32, f32)> = (0..6)
+            .map(|k| {
+                let a = std::f32::consts::TAU * k as f32 / 6.0;
+                (a.cos(), a.sin())
+            })
+            .collect();
+        b.face("g", tilted(&hexagon).0, m);
+        let s = b.build().unwrap();
+        assert_eq!(s.polygons.len(), 1);
+        assert_eq!(s.polygons[0].vertices.len(), 6);
+        assert_eq!(s.report.nonconvex_triangulated, 0);
+        assert_eq!(s.report.nonplanar_split, 0);
+    }
+
+    #[test]
+    fn rejects_self_intersecting_bow_tie_with_its_face() {
+        let (mut b, m) = unit_square_builder();
         b.face(
-            "g",
-            v.iter().map(|&(x, y)| Vec3::new(x, y, 0.0)).collect(),
+            "tie",
+            vec![Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::X, Vec3::Y],
             m,
         );
-        assert!(b.build().unwrap_err().to_string().contains("non-convex"));
+        let e = b.build().unwrap_err().to_string();
+        assert!(
+            e.contains("face 1 (tie)") && e.contains("self-intersecting") && e.contains("1-2"),
+            "{e}"
+        );
+        // Unequal lobes: the net area does not cancel, the crossing is still found.
+        let (mut b, m) = unit_square_builder();
+        b.face(
+            "tie",
+            vec![
+                Vec3::ZERO,
+                Vec3::new(2.0, 1.0, 0.0),
+                Vec3::new(2.0, 0.0, 0.0),
+                Vec3::Y,
+            ],
+            m,
+        );
+        let e = b.build().unwrap_err().to_string();
+        assert!(e.contains("self-intersecting"), "{e}");
+    }
+
+    #[test]
+    fn counts_zero_area_faces_and_merges_repeated_vertices() {
+        let (mut b, m) = unit_square_builder();
+        // Collinear, a repeated point, and a sliver 1e-9 m wide (under 1e-6 of the diagonal).
+        b.face("g", vec![Vec3::ZERO, Vec3::X, 2.0 * Vec3::X], m);
+        b.face("g", vec![Vec3::ZERO, Vec3::ZERO, Vec3::ONE], m);
+        b.face("g", vec![Vec3::ZERO, Vec3::X, Vec3::new(0.5, 1e-9, 0.0)], m);
+        // A quad with a repeated corner stays a quad.
+        let quad = vec![
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.0, 1.0, 1.0),
+            Vec3::new(0.0, 1.0, 1.0),
+            Vec3::new(1.0, 1.0, 1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+        ];
+        b.face("g", quad, m);
+        let s = b.build().unwrap();
+        assert_eq!(s.report.input_faces, 5);
+        assert_eq!(s.report.degenerate_dropped, 3);
+        assert_eq!(s.polygons.len(), 2);
+        assert_eq!(s.polygons[1].vertices.len(), 4);
+        assert!((s.polygons[1].area() - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn counts_duplicate_faces_in_either_winding() {
+        let (mut b, m) = unit_square_builder();
+        let q = [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y];
+        b.face("g", vec![q[1], q[2], q[3], q[0]], m);
+        b.face("g", vec![q[3], q[2], q[1], q[0]], m);
+        // Same plane, other vertices: not a duplicate.
+        b.face("g", vec![q[0], q[1], q[2]], m);
+        let s = b.build().unwrap();
+        assert_eq!(s.report.duplicate_faces, 2);
+        assert_eq!(s.polygons.len(), 4);
+        assert!(
+            s.report
+                .warnings
+                .iter()
+                .any(|w| w.contains("2 faces coincide") && w.contains("1 of them")),
+            "{:?}",
+            s.report.warnings
+        );
+    }
+
+    #[test]
+    fn rejects_non_finite_vertices_with_face_and_group() {
+        let (mut b, m) = unit_square_builder();
+        b.face(
+            "walls",
+            vec![Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 0.0), Vec3::Y],
+            m,
+        );
+        let e = b.build().unwrap_err().to_string();
+        assert!(
+            e.contains("face 1 (walls)") && e.contains("vertex 2 is not finite"),
+            "{e}"
+        );
+        let (mut b, m) = unit_square_builder();
+        b.face(
+            "g",
+            vec![Vec3::ZERO, Vec3::X, Vec3::splat(f32::INFINITY)],
+            m,
+        );
+        assert!(b.build().unwrap_err().to_string().contains("not finite"));
+    }
+
+    #[test]
+    fn newell_keeps_small_polygons_far_away_precise() {
+        // A 1 mm triangle 1 km from the origin (edges of 2^-10 m, exact in f32 there):
+        // absolute f32 cross products would lose it entirely.
+        let (o, e) = (Vec3::splat(1000.0), 2f32.powi(-10));
+        let t = [o, o + e * Vec3::X, o + e * Vec3::Y];
+        let n = newell(&t);
+        assert!((n - Vec3::new(0.0, 0.0, e * e)).length() < 1e-12, "{n}");
     }
 }

@@ -1,9 +1,9 @@
 //! Grouping of polygons into surfaces: union of edge-connected polygons of one group and one
 //! material whose normals differ by less than [`CREASE_ANGLE_DEG`](super::CREASE_ANGLE_DEG).
 
+use super::clean::FastMap;
 use super::{Polygon, Surface, SurfaceId, CREASE_ANGLE_DEG};
 use glam::Vec3;
-use std::collections::HashMap;
 
 /// Sets `polygon.surface` for every polygon and returns the surfaces.
 pub(super) fn assign(
@@ -26,7 +26,7 @@ pub(super) fn assign(
 
     // Link polygons that share an edge (by welded endpoint positions).
     let mut parent: Vec<usize> = (0..polygons.len()).collect();
-    let mut edges: HashMap<(Key, Key), Vec<usize>> = HashMap::new();
+    let mut edges: FastMap<(Key, Key), Vec<usize>> = FastMap::default();
     for (i, p) in polygons.iter().enumerate() {
         for k in 0..p.vertices.len() {
             let (a, b) = (
@@ -51,7 +51,7 @@ pub(super) fn assign(
     }
 
     // Number the roots in polygon order so ids are deterministic.
-    let mut ids: HashMap<usize, SurfaceId> = HashMap::new();
+    let mut ids: FastMap<usize, SurfaceId> = FastMap::default();
     let mut surfaces = Vec::new();
     for i in 0..polygons.len() {
         let root = find(&mut parent, i);
