@@ -318,6 +318,12 @@ fn solves_a_ply_scene() {
             assert!((c as f64 - exact).abs() / exact < 5e-3, "{c} vs {exact}");
         }
     }
+    // The solution it wrote is a PLY scene too, but one without emitters.
+    run.fails(
+        &["solve", "lit.ply", "-o", "again.ply"],
+        "no material emits",
+        "again.ply",
+    );
 }
 
 #[test]
@@ -347,5 +353,12 @@ fn a_missing_material_library_is_a_warning() {
         &["solve", "bare.obj", "-o", "b.ply"],
         "no material emits",
         "b.ply",
+    );
+    // The warning that explains the error comes with it.
+    let out = run.radiosity(&["solve", "bare.obj", "-o", "b.ply"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("gone.mtl") && stderr.contains("cannot be read"),
+        "{stderr}"
     );
 }

@@ -258,8 +258,19 @@ impl SceneBuilder {
             warnings,
             ..Default::default()
         };
+        // Warnings are logged as they arise, so that they are seen even when building fails
+        // (a missing material file is often why nothing emits).
+        let mut logged = 0;
+        let mut log_new = |warnings: &[String]| {
+            for w in &warnings[logged..] {
+                tracing::warn!("{w}");
+            }
+            logged = warnings.len();
+        };
+        log_new(&report.warnings);
         for m in &materials {
             validate_material(m, &mut report.warnings)?;
+            log_new(&report.warnings);
         }
         let face_error = |index: usize, group: u32, message: String| SceneError::Face {
             face: index,
@@ -334,6 +345,7 @@ impl SceneBuilder {
                 "{duplicate_faces} faces coincide with an earlier face ({reversed} of them with \
                  the opposite winding): coincident faces block each other's light"
             ));
+            log_new(&report.warnings);
         }
         if polygons.is_empty() {
             return Err(SceneError::Empty);
@@ -345,9 +357,6 @@ impl SceneBuilder {
             return Err(SceneError::NoEmitter);
         }
         let surfaces = surfaces::assign(&mut polygons, &groups, &group_names);
-        for w in &report.warnings {
-            tracing::warn!("{w}");
-        }
         Ok(Scene {
             name,
             materials,
