@@ -88,7 +88,7 @@ enum Command {
 
 #[derive(Args)]
 struct Common {
-    /// Scene: a built-in name (cornell-box, room-N) or a file (.obj, .gltf, .glb, .toml)
+    /// Scene: a built-in name (cornell-box, room-N) or a file (.obj, .ply, .gltf, .glb, .toml)
     #[arg(default_value = "cornell-box")]
     scene: String,
     /// Quality preset. preview: 400 elements, 4 shadow rays, averaged vertices;

@@ -1,7 +1,7 @@
-//! Input and output at the edges of the pipeline: OBJ+MTL and glTF 2.0 scenes in; lit
-//! meshes (PLY, binary glTF) and PNG/EXR/PFM images out. Every output is written to a
-//! temporary file next to the target and renamed on success, so a failed run never leaves a
-//! partial file.
+//! Input and output at the edges of the pipeline: OBJ+MTL, PLY and glTF 2.0 scenes and
+//! TOML scene files in; lit meshes (PLY, binary glTF) and PNG/EXR/PFM images out. Every
+//! output is written to a temporary file next to the target and renamed on success, so a
+//! failed run never leaves a partial file.
 
 pub mod gltf;
 pub mod image;
@@ -50,7 +50,7 @@ pub enum LoadError {
         source: SceneError,
     },
     /// The file type is not supported.
-    #[error("{}: unsupported scene format (expected .obj, .gltf, .glb or .toml)", path.display())]
+    #[error("{}: unsupported scene format (expected .obj, .ply, .gltf, .glb or .toml)", path.display())]
     Format {
         /// File.
         path: PathBuf,
@@ -96,6 +96,7 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, LoadError> {
     }
     match extension(path).as_deref() {
         Some("obj") => obj::load_obj(path),
+        Some("ply") => ply::load_ply(path),
         Some("gltf" | "glb") => gltf::load_gltf(path),
         Some("toml") => Ok(scene_file::load_scene_file(path)?.scene),
         _ => Err(LoadError::Format {
@@ -104,10 +105,11 @@ pub fn load_scene(name_or_path: &str) -> Result<Scene, LoadError> {
     }
 }
 
-/// Reads a mesh file (.obj, .gltf, .glb) into an unvalidated builder.
+/// Reads a mesh file (.obj, .ply, .gltf, .glb) into an unvalidated builder.
 pub fn read_builder(path: &Path) -> Result<SceneBuilder, LoadError> {
     match extension(path).as_deref() {
         Some("obj") => obj::read_obj(path),
+        Some("ply") => ply::read_ply_scene(path),
         Some("gltf" | "glb") => gltf::read_gltf(path),
         _ => Err(LoadError::Format {
             path: path.to_path_buf(),

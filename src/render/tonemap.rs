@@ -124,6 +124,12 @@ mod tests {
         assert_eq!(to_srgb8(-1.0, 1.0), 0);
         assert_eq!(to_srgb8(f32::NAN, 1.0), 0);
         assert_eq!(to_srgb8(0.25, 2.0), 188);
+        // Decoding inverts encoding at every 8-bit code; code 188 is linear 0.502886.
+        for c in 0..=255u8 {
+            assert_eq!(to_srgb8(srgb_decode(c as f32 / 255.0), 1.0), c);
+        }
+        assert!((srgb_decode(188.0 / 255.0) - 0.502_886).abs() < 1e-6);
+        assert!((srgb_decode(0.461_356) - 0.18).abs() < 1e-5);
     }
 
     #[test]
