@@ -1,7 +1,7 @@
 //! The `radiosity` command line: parses flags into the library's settings, runs the
 //! pipeline, writes the output and reports. Everything else lives in the library.
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use radiosity::pipeline::{self, Overrides, Quality, Settings};
@@ -298,7 +298,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let output = output
                 .or_else(|| job.loaded.output.image.clone())
                 .unwrap_or_else(|| PathBuf::from(format!("{}.png", scene.name)));
-            check_output(&output, &common.scene, &["png", "exr", "pfm"])?;
+            io::check_output(&output, &job.loaded.inputs, &io::image::EXTENSIONS)?;
             let mut camera = match &camera {
                 Some(name) => job.loaded.camera(name).map_err(anyhow::Error::msg)?,
                 None => scene
@@ -336,7 +336,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let output = output.or_else(|| job.loaded.output.mesh.clone()).context(
                 "no output mesh: give -o OUT.ply or OUT.glb (or [output] mesh in a scene file)",
             )?;
-            check_output(&output, &common.scene, &io::LIT_MESH_EXTENSIONS)?;
+            io::check_output(&output, &job.loaded.inputs, &io::LIT_MESH_EXTENSIONS)?;
             let out = solve_scene(&job.loaded.scene, &job.settings, &common)?;
             io::write_lit_mesh(&output, &out.lit, job.loaded.output.exposure)
                 .with_context(|| format!("writing {}", output.display()))?;
@@ -396,46 +396,6 @@ fn solve_scene(
         Progress::to(&sink)
     };
     Ok(pipeline::run(scene, settings, &progress)?)
-}
-
-/// Refuses outputs that cannot be written, would overwrite the input, or have the wrong type.
-fn check_output(output: &Path, input: &str, extensions: &[&str]) -> anyhow::Result<()> {
-    let ext = output
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .unwrap_or_default();
-    if !extensions.contains(&ext.as_str()) {
-        bail!(
-            "{}: unsupported output type (use {})",
-            output.display(),
-            extensions
-                .iter()
-                .map(|e| format!(".{e}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-    }
-    let input = Path::new(input);
-    if input.exists()
-        && output.exists()
-        && std::fs::canonicalize(input).ok() == std::fs::canonicalize(output).ok()
-    {
-        bail!(
-            "{}: refusing to overwrite the input scene",
-            output.display()
-        );
-    }
-    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
-        if !dir.is_dir() {
-            bail!(
-                "{}: directory {} does not exist",
-                output.display(),
-                dir.display()
-            );
-        }
-    }
-    Ok(())
 }
 
 fn finish(

@@ -347,6 +347,20 @@ fn the_input_is_never_overwritten() {
     ]);
     assert!(!out.status.success());
     assert_eq!(std::fs::read(&cube).unwrap(), before);
+    // A PLY scene written onto itself, directly or as a scene file's mesh.
+    common::furnace_ply(&run.path("box.ply"), common::PlyFormat::Ascii, 188, 1.0);
+    let before = std::fs::read(run.path("box.ply")).unwrap();
+    run.write("box.toml", "[[mesh]]\npath = \"box.ply\"\n");
+    for scene in ["box.ply", "box.toml"] {
+        let out = run.radiosity(&["solve", scene, "-o", "box.ply"]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{scene}");
+        assert!(
+            stderr.contains("refusing to overwrite an input file"),
+            "{stderr}"
+        );
+        assert_eq!(std::fs::read(run.path("box.ply")).unwrap(), before);
+    }
 }
 
 #[test]

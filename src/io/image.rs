@@ -126,6 +126,9 @@ impl ImageFormat {
     }
 }
 
+/// Image formats [`write_image`] writes, by file extension.
+pub const EXTENSIONS: [&str; 3] = ["png", "exr", "pfm"];
+
 /// Writes `image` in the format given by the extension of `path` (.png, .exr, .pfm, any
 /// case). `exposure` applies to PNG only (see [`write_png`]).
 pub fn write_image(

@@ -135,6 +135,8 @@ pub struct Loaded {
     pub output: scene_file::Output,
     /// Settings changes (scene files), which command-line flags override.
     pub settings: crate::pipeline::Overrides,
+    /// The files read (empty for a built-in scene), never to be written over.
+    pub inputs: Vec<PathBuf>,
 }
 
 impl Loaded {
@@ -169,6 +171,7 @@ pub fn load(name_or_path: &str) -> Result<Loaded, LoadError> {
             cameras: f.cameras,
             output: f.output,
             settings: f.settings,
+            inputs: f.inputs,
         });
     }
     Ok(Loaded {
@@ -176,6 +179,7 @@ pub fn load(name_or_path: &str) -> Result<Loaded, LoadError> {
         cameras: Vec::new(),
         output: scene_file::Output::default(),
         settings: crate::pipeline::Overrides::default(),
+        inputs: std::fs::canonicalize(path).into_iter().collect(),
     })
 }
 
@@ -223,6 +227,69 @@ pub(crate) fn vertex_radiance(mesh: &LitMesh) -> Vec<[f32; 3]> {
         .iter()
         .map(|b| b.map(|x| x / std::f32::consts::PI))
         .collect()
+}
+
+/// An output that must not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// The extension names no format written there.
+    #[error("{}: unsupported output type (use {expected})", path.display())]
+    Format {
+        /// Output.
+        path: PathBuf,
+        /// The extensions that are written, listed.
+        expected: String,
+    },
+    /// The output is one of the files read.
+    #[error("{}: refusing to overwrite an input file", path.display())]
+    Input {
+        /// Output.
+        path: PathBuf,
+    },
+    /// The output's folder does not exist.
+    #[error("{}: directory {} does not exist", path.display(), dir.display())]
+    Directory {
+        /// Output.
+        path: PathBuf,
+        /// Its folder.
+        dir: PathBuf,
+    },
+}
+
+/// Checks, before any work, that `output` has one of `extensions`, is none of the `inputs`
+/// (canonical paths) and lies in an existing folder.
+pub fn check_output(
+    output: &Path,
+    inputs: &[PathBuf],
+    extensions: &[&str],
+) -> Result<(), OutputError> {
+    let ext = extension(output).unwrap_or_default();
+    if !extensions.contains(&ext.as_str()) {
+        return Err(OutputError::Format {
+            path: output.to_path_buf(),
+            expected: extensions
+                .iter()
+                .map(|e| format!(".{e}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+        });
+    }
+    if let Ok(target) = std::fs::canonicalize(output) {
+        if inputs.contains(&target) {
+            return Err(OutputError::Input {
+                path: output.to_path_buf(),
+            });
+        }
+    }
+    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if !dir.is_dir() {
+            return Err(OutputError::Directory {
+                path: output.to_path_buf(),
+                dir: dir.to_path_buf(),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Writes a file atomically: `write` fills a temporary file in the target's directory,

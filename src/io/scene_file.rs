@@ -68,6 +68,8 @@ pub struct SceneFile {
     pub output: Output,
     /// Settings changes, which command-line flags override.
     pub settings: Overrides,
+    /// Every file read: scene files and meshes (never to be written over).
+    pub inputs: Vec<PathBuf>,
 }
 
 /// What a run of a scene file writes.
@@ -178,6 +180,7 @@ pub fn load_scene_file(path: &Path) -> Result<SceneFile, LoadError> {
         emitters: Vec::new(),
         materials: Vec::new(),
         chain: Vec::new(),
+        inputs: Vec::new(),
     };
     reader.read(path)?;
     let name = path
@@ -214,6 +217,7 @@ pub fn load_scene_file(path: &Path) -> Result<SceneFile, LoadError> {
         cameras: reader.cameras,
         output: reader.output.clone(),
         settings: reader.settings,
+        inputs: reader.inputs,
     })
 }
 
@@ -234,6 +238,8 @@ struct Reader {
     materials: Vec<Pending<(String, MaterialEntry)>>,
     /// Canonical paths of the files being read, outermost first.
     chain: Vec<PathBuf>,
+    /// Every file read.
+    inputs: Vec<PathBuf>,
 }
 
 /// An error at a byte range of a file's text.
@@ -303,6 +309,7 @@ impl Reader {
         let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
         let err = |span: Range<usize>, message: &str| at(path, &text, span, message);
 
+        self.inputs.push(canonical.clone());
         self.chain.push(canonical);
         for include in &file.include {
             let target = dir.join(include.get_ref());
@@ -345,6 +352,8 @@ impl Reader {
                 ));
             }
             let mesh = super::read_builder(&target)?;
+            self.inputs
+                .push(std::fs::canonicalize(&target).unwrap_or(target));
             let [rx, ry, rz] = rotate.map(f32::to_radians);
             let rotation =
                 Mat3::from_rotation_z(rz) * Mat3::from_rotation_y(ry) * Mat3::from_rotation_x(rx);
