@@ -4,7 +4,7 @@
 //! ```text
 //! RAYON_NUM_THREADS=1 cargo run --release --example bench -- [--elements 1000,4000,16000]
 //!     [--rays 16] [--subdivision 2] [--reconstruct gather|average] [--backend auto|embree|bvh]
-//!     [--preset default|high|...] [--json]
+//!     [--preset default|high|...] [--basis constant|bilinear|quadratic] [--json]
 //! ```
 //!
 //! Each configuration also renders a 512x512 PNG so the end-to-end time includes the image.
@@ -61,6 +61,9 @@ fn main() -> anyhow::Result<()> {
         if let Some(q) = value("--receiver-points") {
             s.form_factors.receiver_points = q.parse()?;
         }
+        if let Some(b) = value("--basis") {
+            s.basis = b.parse().map_err(anyhow::Error::msg)?;
+        }
         if let Some(b) = value("--backend") {
             s.visibility = b.parse()?;
         }
@@ -79,7 +82,7 @@ fn main() -> anyhow::Result<()> {
     }
 
     println!(
-        "threads {}; columns: elements, pairs, rays (M), form factors s, Mrays/s, solve s (iterations), gather s, render s, total s, peak MiB, probe rel RMS",
+        "threads {}; columns: elements, unknowns (elements or nodes), pairs, rays (M), form factors s, Mrays/s, solve s (iterations), gather s, render s, total s, peak MiB, probe rel RMS",
         rayon::current_num_threads()
     );
     let out_dir = std::env::temp_dir();
@@ -107,8 +110,9 @@ fn main() -> anyhow::Result<()> {
             );
         }
         println!(
-            "{name:>16}: {:>6} el, {:>9} pairs, {:>7.2} Mrays, ff {:>6.2} s, {:>5.2} Mrays/s, solve {:>5.2} s ({} it), gather {:>5.2} s, render {:>4.2} s, total {:>6.2} s, peak {:>6.0} MiB, probes {:.4} (max {:.3}, bias {:+.4}, unmatched {})",
+            "{name:>16}: {:>6} el, {:>6} unknowns, {:>9} pairs, {:>7.2} Mrays, ff {:>6.2} s, {:>5.2} Mrays/s, solve {:>5.2} s ({} it), gather {:>5.2} s, render {:>4.2} s, total {:>6.2} s, peak {:>6.0} MiB, probes {:.4} (max {:.3}, bias {:+.4}, unmatched {})",
             r.mesh.elements,
+            output.solution.radiosity.len(),
             r.form_factors.pairs,
             rays / 1e6,
             r.seconds.form_factors,

@@ -4,6 +4,7 @@
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use radiosity::mesh::basis::Basis;
 use radiosity::pipeline::{self, Overrides, Quality, Settings};
 use radiosity::progress::{Event, Progress, Stage};
 use radiosity::render::RenderSettings;
@@ -131,6 +132,10 @@ struct Common {
     /// Display mesh refinement for gather: display edges N times shorter [default: from the preset]
     #[arg(long)]
     display_subdivision: Option<usize>,
+    /// How radiosity varies inside an element: constant, bilinear (values at the corners)
+    /// or quadratic (plus edge midpoints and quad centres); dense solvers only [default: constant]
+    #[arg(long)]
+    basis: Option<Basis>,
     /// Ray-casting backend: auto, embree, bvh
     #[arg(long)]
     backend: Option<Backend>,
@@ -167,6 +172,7 @@ impl Common {
             receiver_points: self.receiver_points,
             reconstruct: self.reconstruct,
             display_subdivision: self.display_subdivision,
+            basis: self.basis,
             backend: self.backend,
             memory_limit: self.memory_limit,
             seed: self.seed,

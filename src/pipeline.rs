@@ -7,6 +7,7 @@ use crate::form_factor::{
     TransferContext,
 };
 use crate::memory::{self, MemoryError};
+use crate::mesh::basis::{Basis, NodalMesh, SubCells};
 use crate::mesh::{self, Mesh, MeshError, MeshReport, Resolution};
 use crate::progress::Progress;
 use crate::reconstruct::{self, ElementSolution, LitMesh, ReconstructReport, ReconstructSettings};
@@ -66,6 +67,9 @@ pub struct Settings {
     pub hierarchy: HierarchicalSettings,
     /// Vertex reconstruction.
     pub reconstruct: ReconstructSettings,
+    /// How radiosity varies inside an element (dense solvers). Default constant.
+    #[serde(default)]
+    pub basis: Basis,
     /// Memory limit in bytes; `None`: 80 % of the memory available at start.
     pub memory_limit: Option<u64>,
 }
@@ -99,6 +103,7 @@ impl Settings {
                 display_subdivision: subdivision,
                 shadow_rays: rays,
             },
+            basis: Basis::Constant,
             memory_limit: None,
         }
     }
@@ -134,6 +139,8 @@ pub struct Overrides {
     pub reconstruct: Option<reconstruct::Method>,
     /// Display mesh refinement for the gather.
     pub display_subdivision: Option<usize>,
+    /// How radiosity varies inside an element.
+    pub basis: Option<Basis>,
     /// Ray-casting backend.
     pub backend: Option<Backend>,
     /// Memory limit, bytes (in a file also as text: "4GiB", "500MiB").
@@ -162,6 +169,7 @@ impl Overrides {
             receiver_points,
             reconstruct,
             display_subdivision,
+            basis,
             backend,
             memory_limit,
             seed
@@ -206,6 +214,9 @@ impl Overrides {
         if let Some(k) = self.display_subdivision {
             s.reconstruct.display_subdivision = k;
         }
+        if let Some(b) = self.basis {
+            s.basis = b;
+        }
         if let Some(b) = self.backend {
             s.visibility = b;
         }
@@ -233,6 +244,9 @@ pub enum Error {
     /// The solver failed.
     #[error(transparent)]
     Solve(#[from] SolveError),
+    /// The settings do not go together.
+    #[error("invalid settings: {0}")]
+    Settings(String),
 }
 
 /// Seconds spent per stage.
@@ -287,7 +301,9 @@ pub struct Output {
     pub form_factors: Option<FormFactors>,
     /// Nodes, links and node radiosity (hierarchical solver).
     pub hierarchy: Option<HierarchicalSolution>,
-    /// Radiosity of each element of `mesh`.
+    /// Nodes of a higher-order basis (`None` for constant elements).
+    pub nodes: Option<NodalMesh>,
+    /// Radiosity of each element of `mesh`, or of each node of `nodes`.
     pub solution: Solution,
     /// Display mesh with vertex radiosity.
     pub lit: LitMesh,
@@ -349,7 +365,15 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
         ..settings.clone()
     };
     if method == Method::Hierarchical {
+        if settings.basis != Basis::Constant {
+            return Err(Error::Settings(format!(
+                "the {} basis needs a dense solver (--solver gauss-seidel, jacobi, progressive or direct); the hierarchical solver uses constant elements",
+                settings.basis
+            )));
+        }
         run_hierarchical(scene, settings, progress)
+    } else if settings.basis != Basis::Constant {
+        run_nodal(scene, settings, progress)
     } else {
         run_dense(scene, settings, progress)
     }
@@ -453,6 +477,7 @@ fn run_hierarchical(
         mesh,
         form_factors: None,
         hierarchy: Some(solved),
+        nodes: None,
         solution: Solution {
             radiosity,
             report: solve_report,
@@ -553,6 +578,89 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
         mesh,
         form_factors: Some(form_factors),
         hierarchy: None,
+        nodes: None,
+        solution,
+        lit,
+        report,
+    })
+}
+
+/// The dense method with a higher-order basis: collocation at the nodes, the node coupling
+/// as the matrix, the same solvers, and the nodal values as the lit mesh's vertices.
+fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
+    let mut seconds = StageTimes::default();
+
+    // Mesh, nodes and the sub-cells that integrate the basis.
+    let t = Instant::now();
+    let (mesh, mut mesh_report) = mesh::mesh(scene, settings.resolution)?;
+    let nodal = NodalMesh::new(&mesh, settings.basis);
+    let m = settings.basis.subcells();
+    let cells = SubCells::new(&mesh, settings.basis, m);
+    let node_areas = cells.node_areas(&nodal);
+    mesh_report.nodes = nodal.len();
+    seconds.mesh = t.elapsed().as_secs_f64();
+
+    // Refuse before allocating what would not fit: the matrix is nodes x nodes.
+    let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
+    let estimated_bytes = check_memory(nodal.len(), settings.solver.method, limit)?;
+
+    // Visibility.
+    let t = Instant::now();
+    let visibility = Visibility::new(&scene_triangles(scene), settings.visibility)?;
+    let blockers = Blockers::new(scene);
+    seconds.visibility = t.elapsed().as_secs_f64();
+    tracing::info!("visibility backend: {}", visibility.name());
+
+    // Node coupling: the element's shadow rays are shared among its sub-cells.
+    let geometry = ElementGeometry::of_mesh(&cells.mesh);
+    let edges = PolygonEdges::new(scene, &cells.mesh);
+    let context = TransferContext {
+        visibility: &visibility,
+        blockers: &blockers,
+        shadow_rays: settings.form_factors.shadow_rays.div_ceil(m * m),
+        offset: 1e-5 * scene.diagonal() as f64,
+        edges: &edges,
+    };
+    let (coupling, ff_report) = form_factor::nodal::compute(
+        &mesh,
+        &nodal,
+        &cells,
+        &geometry,
+        &context,
+        settings.form_factors.seed,
+        progress,
+    );
+    seconds.form_factors = ff_report.seconds;
+
+    // Solve on the nodes.
+    let system = System::nodal(&coupling, &nodal, &node_areas, scene);
+    let solution = solve::solve(&system, &settings.solver, progress)?;
+    seconds.solve = solution.report.seconds;
+
+    // Reconstruct: the nodes are the vertices.
+    let (lit, reconstruct_report) =
+        reconstruct::nodal::nodal(&mesh, &nodal, &solution.radiosity, Instant::now());
+    seconds.reconstruct = reconstruct_report.seconds;
+
+    let report = Report {
+        scene: scene.name.clone(),
+        polygons: scene.polygons.len(),
+        input: scene.report.clone(),
+        mesh: mesh_report,
+        visibility_backend: visibility.name().to_string(),
+        form_factors: ff_report,
+        hierarchy: None,
+        solve: solution.report.clone(),
+        reconstruct: reconstruct_report,
+        estimated_bytes,
+        peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
+        seconds,
+    };
+    Ok(Output {
+        mesh,
+        form_factors: Some(coupling),
+        hierarchy: None,
+        nodes: Some(nodal),
         solution,
         lit,
         report,

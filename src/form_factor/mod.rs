@@ -20,6 +20,7 @@ pub mod edges;
 pub mod kernel;
 pub mod link;
 pub mod lobe;
+pub mod nodal;
 pub mod sample;
 
 use crate::mesh::Mesh;

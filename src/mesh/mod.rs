@@ -9,6 +9,7 @@
 //!
 //! Given a target element count instead, `h` is found by bisection on the exact count.
 
+pub mod basis;
 pub mod hierarchy;
 
 use crate::scene::{MaterialId, Polygon, Scene, SurfaceId};

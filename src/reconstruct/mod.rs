@@ -15,6 +15,7 @@
 //! or creases.
 
 pub mod hierarchical;
+pub mod nodal;
 
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{ElementGeometry, Receiver, Scratch, TransferContext, BURIED_FRACTION};

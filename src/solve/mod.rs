@@ -118,7 +118,8 @@ impl Default for SolverSettings {
     }
 }
 
-/// The linear system `(I - diag(rho) F) B = E`.
+/// The linear system `(I - diag(rho) F) B = E`, over elements (constant basis) or nodes
+/// (higher-order bases, with the node coupling `K` in place of `F`).
 #[derive(Clone, Debug)]
 pub struct System<'a> {
     /// Form factors `F_ij`.
@@ -157,7 +158,34 @@ impl<'a> System<'a> {
         }
     }
 
-    /// Number of unknowns (elements).
+    /// The collocation system of higher-order elements: one unknown per node, `K` the node
+    /// coupling ([`crate::form_factor::nodal`]), reflectance and emission of each node's
+    /// material, and each node's area `∫ N_j dA` (zero where buried), so that power sums
+    /// integrate the basis.
+    pub fn nodal(
+        coupling: &'a FormFactors,
+        nodal: &crate::mesh::basis::NodalMesh,
+        node_areas: &[f64],
+        scene: &Scene,
+    ) -> Self {
+        let material = |i: usize| &scene.materials[nodal.material[i] as usize];
+        System {
+            form_factors: coupling,
+            reflectance: (0..nodal.len())
+                .map(|i| material(i).reflectance.map(|r| r as f64))
+                .collect(),
+            emission: (0..nodal.len())
+                .map(|i| material(i).exitance().map(|x| x as f64))
+                .collect(),
+            area: node_areas
+                .iter()
+                .enumerate()
+                .map(|(i, a)| a * coupling.visible_fraction(i) as f64)
+                .collect(),
+        }
+    }
+
+    /// Number of unknowns (elements or nodes).
     pub fn len(&self) -> usize {
         self.area.len()
     }

@@ -1,0 +1,457 @@
+//! Basis functions of higher-order elements and the nodes they put on a mesh.
+//!
+//! Inside element e the radiosity is `B(y) = sum_a N_a(y) B_{n(e,a)}`, with `N_a` the shape
+//! functions of the basis and `n(e, a)` the element's a-th node:
+//!
+//! | basis | nodes per quad / triangle | shape functions (quad: bilinear map `(u, v)`; triangle: barycentric `l`) |
+//! | --- | --- | --- |
+//! | constant | 1 / 1 (centroid) | `1` |
+//! | bilinear | 4 / 3 (corners) | `(1-u)(1-v)`, `u(1-v)`, `uv`, `(1-u)v`; `l_k` |
+//! | quadratic | 9 / 6 (+ edge midpoints, quad centre) | tensor products of `L_0 = (1-t)(1-2t)`, `L_m = 4t(1-t)`, `L_1 = t(2t-1)`; `l_k(2 l_k - 1)`, `4 l_k l_m` |
+//!
+//! The shape functions sum to one everywhere (partition of unity), so a constant field is
+//! represented exactly and the rows of the node coupling sum to one in a closed scene.
+//! Nodes are shared by the elements of one surface that meet at them and face the same way
+//! (coplanar polygons of a surface), so the field is continuous across element borders
+//! within a surface; nodes are never shared across surfaces or creases.
+//!
+//! [`SubCells`] splits each element into `m x m` sub-cells, each carrying the element's
+//! shape functions at its centroid: the point-to-polygon kernel of a sub-cell times those
+//! values integrates `F(x -> dA) N_a` over the element (midpoint rule, exact for constant
+//! `N_a`), and the sub-cell areas times them give the basis integrals `∫ N_a dA`.
+
+use super::{Element, Mesh, NO_NODE};
+use crate::form_factor::sample::map_to_element;
+use crate::scene::{MaterialId, SurfaceId};
+use glam::{DVec3, Vec3};
+use std::collections::HashMap;
+
+/// Most nodes an element can have (quadratic quad).
+pub const MAX_LOCAL_NODES: usize = 9;
+
+/// How radiosity varies inside an element.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Basis {
+    /// One value per element, at its centroid.
+    #[default]
+    Constant,
+    /// Values at the corners, interpolated bilinearly (quads) or linearly (triangles).
+    Bilinear,
+    /// Values at the corners, edge midpoints and (quads) centre, interpolated quadratically.
+    Quadratic,
+}
+
+impl std::str::FromStr for Basis {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "constant" => Ok(Basis::Constant),
+            "bilinear" => Ok(Basis::Bilinear),
+            "quadratic" => Ok(Basis::Quadratic),
+            _ => Err(format!(
+                "unknown basis '{s}' (constant, bilinear, quadratic)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for Basis {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(match self {
+            Basis::Constant => "constant",
+            Basis::Bilinear => "bilinear",
+            Basis::Quadratic => "quadratic",
+        })
+    }
+}
+
+impl Basis {
+    /// Nodes of an element with `corners` corners (3 or 4).
+    pub fn local_nodes(self, corners: usize) -> usize {
+        match (self, corners) {
+            (Basis::Constant, _) => 1,
+            (Basis::Bilinear, c) => c,
+            (Basis::Quadratic, 4) => 9,
+            (Basis::Quadratic, _) => 6,
+        }
+    }
+
+    /// Sub-cells per element edge for the kernel's integration of the shape functions: the
+    /// midpoint rule's error falls as `1/m^2`, and a quadratic varies more within a cell.
+    pub fn subcells(self) -> usize {
+        match self {
+            Basis::Constant => 1,
+            Basis::Bilinear => 2,
+            Basis::Quadratic => 3,
+        }
+    }
+
+    /// Shape function values at local coordinates `(u, v)`: for quads the bilinear map of
+    /// [`map_to_element`], for triangles `y = c0 + u (c1 - c0) + v (c2 - c0)`. Local node
+    /// order: corners, then midpoints of edges `(0,1), (1,2), ...`, then the quad's centre.
+    pub fn shape(self, corners: usize, u: f64, v: f64) -> [f64; MAX_LOCAL_NODES] {
+        let mut n = [0.0; MAX_LOCAL_NODES];
+        match (self, corners) {
+            (Basis::Constant, _) => n[0] = 1.0,
+            (Basis::Bilinear, 4) => n[..4].copy_from_slice(&[
+                (1.0 - u) * (1.0 - v),
+                u * (1.0 - v),
+                u * v,
+                (1.0 - u) * v,
+            ]),
+            (Basis::Bilinear, _) => n[..3].copy_from_slice(&[1.0 - u - v, u, v]),
+            (Basis::Quadratic, 4) => {
+                let l = |t: f64| {
+                    [
+                        (1.0 - t) * (1.0 - 2.0 * t),
+                        4.0 * t * (1.0 - t),
+                        t * (2.0 * t - 1.0),
+                    ]
+                };
+                let (a, b) = (l(u), l(v));
+                n = [
+                    a[0] * b[0],
+                    a[2] * b[0],
+                    a[2] * b[2],
+                    a[0] * b[2],
+                    a[1] * b[0],
+                    a[2] * b[1],
+                    a[1] * b[2],
+                    a[0] * b[1],
+                    a[1] * b[1],
+                ];
+            }
+            (Basis::Quadratic, _) => {
+                let l = [1.0 - u - v, u, v];
+                for k in 0..3 {
+                    n[k] = l[k] * (2.0 * l[k] - 1.0);
+                    n[3 + k] = 4.0 * l[k] * l[(k + 1) % 3];
+                }
+            }
+        }
+        n
+    }
+
+    /// Local coordinates of an element's nodes (see [`Basis::shape`]).
+    pub fn node_coordinates(self, corners: usize) -> Vec<(f64, f64)> {
+        type Points = &'static [(f64, f64)];
+        let (c, m): (Points, Points) = if corners == 4 {
+            (
+                &[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)],
+                &[(0.5, 0.0), (1.0, 0.5), (0.5, 1.0), (0.0, 0.5), (0.5, 0.5)],
+            )
+        } else {
+            (
+                &[(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)],
+                &[(0.5, 0.0), (0.5, 0.5), (0.0, 0.5)],
+            )
+        };
+        match self {
+            Basis::Constant if corners == 4 => vec![(0.5, 0.5)],
+            Basis::Constant => vec![(1.0 / 3.0, 1.0 / 3.0)],
+            Basis::Bilinear => c.to_vec(),
+            Basis::Quadratic => c.iter().chain(m).copied().collect(),
+        }
+    }
+}
+
+/// Point of an element at local coordinates `(u, v)` (see [`Basis::shape`]).
+pub fn local_point(corners: &[DVec3], u: f64, v: f64) -> DVec3 {
+    if corners.len() == 4 {
+        map_to_element(corners, u, v)
+    } else {
+        corners[0] + (corners[1] - corners[0]) * u + (corners[2] - corners[0]) * v
+    }
+}
+
+/// The nodes of a basis on a mesh: the unknowns of the collocation system.
+#[derive(Clone, Debug)]
+pub struct NodalMesh {
+    /// Basis.
+    pub basis: Basis,
+    /// Node positions, m.
+    pub positions: Vec<Vec3>,
+    /// Collocation points: the positions moved a hair (0.1 % of the way to the centre of
+    /// their elements) into their surface, so that a node on a crease is strictly in front
+    /// of the neighbouring surface, where kernel and rays are well defined.
+    pub collocation: Vec<DVec3>,
+    /// Unit front normal of each node.
+    pub normals: Vec<Vec3>,
+    /// A polygon each node lies on.
+    pub polygon: Vec<u32>,
+    /// Surface of each node.
+    pub surface: Vec<SurfaceId>,
+    /// Material of each node.
+    pub material: Vec<MaterialId>,
+    /// Nodes of each element, in local order ([`Basis::shape`]); unused entries `NO_NODE`.
+    pub element_nodes: Vec<[u32; MAX_LOCAL_NODES]>,
+    /// Nodes sharing an element with each node.
+    pub neighbours: Vec<Vec<u32>>,
+}
+
+impl NodalMesh {
+    /// The nodes of `basis` on `mesh`.
+    pub fn new(mesh: &Mesh, basis: Basis) -> Self {
+        let mut nodal = NodalMesh {
+            basis,
+            positions: Vec::new(),
+            collocation: Vec::new(),
+            normals: Vec::new(),
+            polygon: Vec::new(),
+            surface: Vec::new(),
+            material: Vec::new(),
+            element_nodes: Vec::with_capacity(mesh.elements.len()),
+            neighbours: Vec::new(),
+        };
+        // (mesh node a, mesh node b) -> nodes there, one per facing direction: a corner is
+        // (a, a), an edge midpoint (min, max); centres are never shared.
+        let mut lookup: HashMap<(u32, u32), Vec<(Vec3, u32)>> = HashMap::new();
+        let mut centre_sum: Vec<DVec3> = Vec::new();
+        let mut centre_count: Vec<u32> = Vec::new();
+        for e in &mesh.elements {
+            let (p, len) = mesh.corner_positions(e);
+            let corners = e.corners();
+            let mut ids = [NO_NODE; MAX_LOCAL_NODES];
+            for (a, &(u, v)) in basis.node_coordinates(len).iter().enumerate() {
+                let key = if basis == Basis::Constant || (a >= len && a == 2 * len) {
+                    None
+                } else if a < len {
+                    Some((corners[a], corners[a]))
+                } else {
+                    let (x, y) = (corners[a - len], corners[(a - len + 1) % len]);
+                    Some((x.min(y), x.max(y)))
+                };
+                let found = key.and_then(|k| {
+                    lookup
+                        .get(&k)
+                        .and_then(|list| list.iter().find(|(n, _)| n.dot(e.normal) > 0.999))
+                        .map(|&(_, id)| id)
+                });
+                let id = found.unwrap_or_else(|| {
+                    let id = nodal.positions.len() as u32;
+                    nodal.positions.push(local_point(&p[..len], u, v).as_vec3());
+                    nodal.normals.push(e.normal);
+                    nodal.polygon.push(e.polygon);
+                    nodal.surface.push(e.surface);
+                    nodal.material.push(e.material);
+                    centre_sum.push(DVec3::ZERO);
+                    centre_count.push(0);
+                    if let Some(k) = key {
+                        lookup.entry(k).or_default().push((e.normal, id));
+                    }
+                    id
+                });
+                centre_sum[id as usize] += e.centroid.as_dvec3();
+                centre_count[id as usize] += 1;
+                ids[a] = id;
+            }
+            nodal.element_nodes.push(ids);
+        }
+        nodal.collocation = nodal
+            .positions
+            .iter()
+            .enumerate()
+            .map(|(i, x)| {
+                let x = x.as_dvec3();
+                let centre = centre_sum[i] / centre_count[i].max(1) as f64;
+                x + (centre - x) * 1e-3
+            })
+            .collect();
+        nodal.neighbours = vec![Vec::new(); nodal.positions.len()];
+        for ids in &nodal.element_nodes {
+            let ids: Vec<u32> = ids.iter().copied().filter(|&n| n != NO_NODE).collect();
+            for &a in &ids {
+                for &b in &ids {
+                    if a != b && !nodal.neighbours[a as usize].contains(&b) {
+                        nodal.neighbours[a as usize].push(b);
+                    }
+                }
+            }
+        }
+        nodal
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Whether there are no nodes.
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// Nodes of element `e`.
+    pub fn nodes_of(&self, e: usize) -> impl Iterator<Item = u32> + '_ {
+        self.element_nodes[e]
+            .iter()
+            .copied()
+            .take_while(|&n| n != NO_NODE)
+    }
+
+    /// Radiosity at local coordinates `(u, v)` of element `e` of `mesh`, from nodal values.
+    pub fn value_at(&self, mesh: &Mesh, e: usize, u: f64, v: f64, values: &[[f64; 3]]) -> [f64; 3] {
+        let n = self.basis.shape(mesh.elements[e].corner_count(), u, v);
+        let mut out = [0.0; 3];
+        for (a, node) in self.nodes_of(e).enumerate() {
+            for c in 0..3 {
+                out[c] += n[a] * values[node as usize][c];
+            }
+        }
+        out
+    }
+}
+
+/// Every element split into `m x m` sub-cells (quads: a grid in the bilinear map; triangles:
+/// `m^2` similar triangles), as a mesh whose elements keep their polygon order, with the
+/// parent element's shape functions at each sub-cell's centroid.
+#[derive(Clone, Debug)]
+pub struct SubCells {
+    /// The sub-cells as elements (nodes shared within a polygon, for the shared-edge kernel).
+    pub mesh: Mesh,
+    /// Parent element of each sub-cell.
+    pub parent: Vec<u32>,
+    /// Shape function values of the parent's nodes at the sub-cell's centroid.
+    pub shape: Vec<[f32; MAX_LOCAL_NODES]>,
+}
+
+impl SubCells {
+    /// The sub-cells of `mesh` for `basis`, `m` per element edge.
+    pub fn new(mesh: &Mesh, basis: Basis, m: usize) -> Self {
+        let m = m.max(1);
+        let mut cells = SubCells {
+            mesh: Mesh {
+                element_size: mesh.element_size / m as f64,
+                ..Mesh::default()
+            },
+            parent: Vec::new(),
+            shape: Vec::new(),
+        };
+        let mut lookup: HashMap<(u32, [i64; 3]), u32> = HashMap::new();
+        for (index, e) in mesh.elements.iter().enumerate() {
+            let (p, len) = mesh.corner_positions(e);
+            let p = &p[..len];
+            let mut push = |params: &[(f64, f64)]| {
+                let corners: Vec<DVec3> =
+                    params.iter().map(|&(u, v)| local_point(p, u, v)).collect();
+                let mut nodes = [NO_NODE; 4];
+                for (k, c) in corners.iter().enumerate() {
+                    let key = (e.polygon, (*c * 1e7).round().as_i64vec3().to_array());
+                    let sub = &mut cells.mesh;
+                    nodes[k] = *lookup.entry(key).or_insert_with(|| {
+                        sub.nodes.push(c.as_vec3());
+                        sub.node_surface.push(e.surface);
+                        (sub.nodes.len() - 1) as u32
+                    });
+                }
+                let n =
+                    crate::scene::newell(&corners.iter().map(|c| c.as_vec3()).collect::<Vec<_>>());
+                let (u, v) = params
+                    .iter()
+                    .fold((0.0, 0.0), |(a, b), &(u, v)| (a + u, b + v));
+                let k = params.len() as f64;
+                let values = basis.shape(len, u / k, v / k);
+                cells.mesh.elements.push(Element {
+                    nodes,
+                    polygon: e.polygon,
+                    surface: e.surface,
+                    material: e.material,
+                    area: 0.5 * n.length(),
+                    normal: e.normal,
+                    centroid: super::polygon_centroid(&corners).as_vec3(),
+                });
+                cells.parent.push(index as u32);
+                cells.shape.push(values.map(|x| x as f32));
+            };
+            let t = |i: usize| i as f64 / m as f64;
+            for j in 0..m {
+                for i in 0..m {
+                    if len == 4 {
+                        push(&[
+                            (t(i), t(j)),
+                            (t(i + 1), t(j)),
+                            (t(i + 1), t(j + 1)),
+                            (t(i), t(j + 1)),
+                        ]);
+                    } else if i + j < m {
+                        push(&[(t(i), t(j)), (t(i + 1), t(j)), (t(i), t(j + 1))]);
+                        if i + j + 1 < m {
+                            push(&[(t(i + 1), t(j)), (t(i + 1), t(j + 1)), (t(i), t(j + 1))]);
+                        }
+                    }
+                }
+            }
+        }
+        cells
+    }
+
+    /// `∫ N_a dA` over the elements, summed per node (m^2): each node's share of the area.
+    pub fn node_areas(&self, nodal: &NodalMesh) -> Vec<f64> {
+        let mut area = vec![0.0; nodal.len()];
+        for (k, cell) in self.mesh.elements.iter().enumerate() {
+            let e = self.parent[k] as usize;
+            for (a, node) in nodal.nodes_of(e).enumerate() {
+                area[node as usize] += cell.area as f64 * self.shape[k][a] as f64;
+            }
+        }
+        area
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{mesh, Resolution};
+
+    #[test]
+    fn shape_functions_interpolate_and_sum_to_one() {
+        for basis in [Basis::Constant, Basis::Bilinear, Basis::Quadratic] {
+            for corners in [3, 4] {
+                let nodes = basis.node_coordinates(corners);
+                assert_eq!(nodes.len(), basis.local_nodes(corners));
+                // N_a(node b) = delta_ab (a constant has one node and N = 1).
+                for (b, &(u, v)) in nodes.iter().enumerate() {
+                    let n = basis.shape(corners, u, v);
+                    for (a, &x) in n.iter().enumerate().take(nodes.len()) {
+                        let want = if a == b { 1.0 } else { 0.0 };
+                        assert!(
+                            (x - want).abs() < 1e-12,
+                            "{basis} {corners}: N{a}({b}) = {x}"
+                        );
+                    }
+                }
+                let n = basis.shape(corners, 0.23, 0.41);
+                assert!((n.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn nodes_are_shared_and_areas_partition_the_surface() {
+        let scene = crate::scene::cornell_box();
+        let (m, _) = mesh(&scene, Resolution::ElementSize(0.1)).unwrap();
+        for basis in [Basis::Bilinear, Basis::Quadratic] {
+            let nodal = NodalMesh::new(&m, basis);
+            // Bilinear nodes are the mesh's nodes, split where a surface folds (the blocks'
+            // edges): at least as many, far fewer than element corners. A quadratic grid of
+            // n x n quads has (2n + 1)^2 nodes: about four per element.
+            let corners: usize = m.elements.iter().map(|e| e.corner_count()).sum();
+            let per_element = nodal.len() as f64 / m.elements.len() as f64;
+            if basis == Basis::Bilinear {
+                assert!(nodal.len() < corners / 2, "{} nodes", nodal.len());
+                assert!(nodal.len() >= m.nodes.len());
+            } else {
+                assert!(
+                    (3.5..5.0).contains(&per_element),
+                    "{per_element} nodes per element"
+                );
+            }
+            let cells = SubCells::new(&m, basis, basis.subcells());
+            let areas = cells.node_areas(&nodal);
+            let total: f64 = areas.iter().sum();
+            assert!((total - m.total_area()).abs() < 1e-5 * total, "{total}");
+            assert!((cells.mesh.total_area() - m.total_area()).abs() < 1e-5 * total);
+        }
+    }
+}

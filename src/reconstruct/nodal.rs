@@ -1,0 +1,62 @@
+//! Display of a higher-order solution: the lit mesh's vertices are the nodes, carrying the
+//! nodal radiosity `B_j` directly (no averaging, no gather: the field is continuous within
+//! a surface by construction). Bilinear elements are drawn as their corner triangles;
+//! quadratic ones are split at their edge-midpoint and centre nodes (a quad into four
+//! quads, a triangle into four triangles), so every node is a vertex and Gouraud
+//! interpolation follows the quadratic between them.
+
+use super::{LitMesh, ReconstructReport};
+use crate::mesh::basis::{Basis, NodalMesh};
+use crate::mesh::Mesh;
+use std::time::Instant;
+
+/// Local node triples of the display triangles of one element (see
+/// [`Basis::shape`] for the local order), counter-clockwise like the element.
+fn local_triangles(basis: Basis, corners: usize) -> &'static [[usize; 3]] {
+    match (basis, corners) {
+        (Basis::Quadratic, 4) => &[
+            [0, 4, 8],
+            [0, 8, 7],
+            [4, 1, 5],
+            [4, 5, 8],
+            [8, 5, 2],
+            [8, 2, 6],
+            [7, 8, 6],
+            [7, 6, 3],
+        ],
+        (Basis::Quadratic, _) => &[[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]],
+        (_, 4) => &[[0, 1, 2], [0, 2, 3]],
+        _ => &[[0, 1, 2]],
+    }
+}
+
+/// The lit mesh of nodal values `radiosity` (one per node of `nodal`, on `mesh`), timed
+/// from `start`.
+pub fn nodal(
+    mesh: &Mesh,
+    nodal: &NodalMesh,
+    radiosity: &[[f64; 3]],
+    start: Instant,
+) -> (LitMesh, ReconstructReport) {
+    let mut triangles = Vec::new();
+    for (e, element) in mesh.elements.iter().enumerate() {
+        let ids = &nodal.element_nodes[e];
+        for t in local_triangles(nodal.basis, element.corner_count()) {
+            triangles.push(t.map(|a| ids[a]));
+        }
+    }
+    let lit = LitMesh {
+        positions: nodal.positions.clone(),
+        normals: nodal.normals.clone(),
+        radiosity: radiosity.iter().map(|b| b.map(|x| x as f32)).collect(),
+        triangles,
+    };
+    let report = ReconstructReport {
+        vertices: lit.positions.len(),
+        triangles: lit.triangles.len(),
+        rays: 0,
+        buried_vertices: 0,
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    (lit, report)
+}
