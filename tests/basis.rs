@@ -1,0 +1,206 @@
+//! Higher-order elements (bilinear, quadratic) against the exact cases: the furnace, the
+//! rows' partition of unity, the convergence rate on Lambert's ceiling light, energy
+//! balance and the Cornell box probes.
+
+mod common;
+
+use common::{case_scene, data, run};
+use glam::DVec3;
+use radiosity::evaluate::{self, Matching};
+use radiosity::form_factor::kernel::point_to_polygon;
+use radiosity::mesh::basis::{local_point, Basis};
+use radiosity::mesh::Resolution;
+use radiosity::pipeline::{Overrides, Quality, Settings};
+use radiosity::progress::Progress;
+use radiosity::scene::cornell_box;
+use radiosity::{pipeline, reconstruct, solve};
+
+const HIGHER: [Basis; 2] = [Basis::Bilinear, Basis::Quadratic];
+
+fn settings(basis: Basis, element_size: f64) -> Settings {
+    let mut s = Settings {
+        resolution: Resolution::ElementSize(element_size),
+        basis,
+        ..Settings::default()
+    };
+    s.solver.tolerance = 1e-9;
+    s.solver.method = solve::Method::GaussSeidel;
+    s.reconstruct.method = reconstruct::Method::Average;
+    s
+}
+
+#[test]
+fn furnace_gives_e_over_one_minus_rho_at_every_node() {
+    let scene = case_scene("case3a_cube_furnace_rho0.5");
+    let exact = std::f64::consts::PI / (1.0 - 0.5);
+    for basis in HIGHER {
+        for method in [solve::Method::GaussSeidel, solve::Method::Direct] {
+            let mut s = settings(basis, 0.25);
+            s.solver.method = method;
+            let out = run(&scene, &s);
+            let nodes = out.nodes.as_ref().unwrap().len();
+            assert_eq!(out.solution.radiosity.len(), nodes);
+            for b in &out.solution.radiosity {
+                for c in b {
+                    assert!(
+                        (c - exact).abs() / exact < 1e-5,
+                        "{basis} {method}: {c} vs {exact}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn rows_sum_to_one_in_the_closed_cube() {
+    // The shape functions sum to one at every sub-cell, so each row is the sum of
+    // closed-form factors over the whole enclosure: 1 up to f32 rounding.
+    let scene = case_scene("case3a_cube_furnace_rho0.5");
+    for basis in HIGHER {
+        let out = run(&scene, &settings(basis, 0.2));
+        let k = out.form_factors.as_ref().unwrap();
+        let worst = (0..k.len())
+            .map(|i| (k.row_sum(i) - 1.0).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-5, "{basis}: worst row sum error {worst:.2e}");
+        // Every node, corners and edges of the cube included, took part.
+        assert!(k.len() > 6 * 25, "{basis}: {} nodes", k.len());
+        let e = &out.solution.report.energy;
+        for c in 0..3 {
+            assert!(e.relative_imbalance[c].abs() < 1e-5, "{basis}: {e:?}");
+        }
+    }
+}
+
+/// Relative RMS error, over 3 x 3 points of every floor element, of the radiosity field
+/// represented by the solution, against Lambert's point values `B = pi Le F(x -> light)`.
+fn lambert_field_error(basis: Basis, element_size: f64) -> f64 {
+    let scene = case_scene("case5a_ceiling_light");
+    let out = run(&scene, &settings(basis, element_size));
+    let light = [
+        DVec3::new(-0.5, -0.5, 2.0),
+        DVec3::new(-0.5, 0.5, 2.0),
+        DVec3::new(0.5, 0.5, 2.0),
+        DVec3::new(0.5, -0.5, 2.0),
+    ];
+    let floor = scene
+        .materials
+        .iter()
+        .position(|m| m.name == "floor")
+        .unwrap() as u32;
+    let (mut err2, mut ref2) = (0.0, 0.0);
+    for (e, element) in out.mesh.elements.iter().enumerate() {
+        if element.material != floor {
+            continue;
+        }
+        let (corners, len) = out.mesh.corner_positions(element);
+        for u in [1.0 / 6.0, 0.5, 5.0 / 6.0] {
+            for v in [1.0 / 6.0, 0.5, 5.0 / 6.0] {
+                let x = local_point(&corners[..len], u, v);
+                let exact = std::f64::consts::PI * point_to_polygon(x, DVec3::Z, &light, -DVec3::Z);
+                let got = match &out.nodes {
+                    Some(nodal) => nodal.value_at(&out.mesh, e, u, v, &out.solution.radiosity)[0],
+                    None => out.solution.radiosity[e][0],
+                };
+                err2 += (got - exact).powi(2);
+                ref2 += exact * exact;
+            }
+        }
+    }
+    (err2 / ref2).sqrt()
+}
+
+#[test]
+fn error_falls_with_the_order_of_the_basis_on_the_ceiling_light() {
+    // The floor only receives from the light, so the nodal values are Lambert's point
+    // values and the error is the basis's interpolation error, O(h^(p+1)): halving h
+    // divides it by 2, 4, 8. Measured: constant 4.88e-2 -> 2.44e-2 (2.00), bilinear
+    // 5.30e-3 -> 1.33e-3 (3.98), quadratic 1.23e-4 -> 1.56e-5 (7.89).
+    let ratio = |basis| {
+        let (coarse, fine) = (
+            lambert_field_error(basis, 0.25),
+            lambert_field_error(basis, 0.125),
+        );
+        (coarse / fine, fine)
+    };
+    let (constant, constant_error) = ratio(Basis::Constant);
+    let (bilinear, bilinear_error) = ratio(Basis::Bilinear);
+    let (quadratic, quadratic_error) = ratio(Basis::Quadratic);
+    assert!((1.7..2.3).contains(&constant), "constant: ratio {constant}");
+    assert!((3.4..4.6).contains(&bilinear), "bilinear: ratio {bilinear}");
+    assert!(quadratic > 6.5, "quadratic: ratio {quadratic}");
+    assert!(
+        bilinear_error < constant_error / 10.0,
+        "{bilinear_error} vs {constant_error}"
+    );
+    assert!(
+        quadratic_error < bilinear_error / 10.0,
+        "{quadratic_error} vs {bilinear_error}"
+    );
+}
+
+#[test]
+fn energy_balances_on_the_cornell_box() {
+    let scene = cornell_box();
+    for basis in HIGHER {
+        let mut s = settings(basis, 0.0);
+        s.resolution = Resolution::ElementCount(1000);
+        s.form_factors.shadow_rays = 4;
+        let out = run(&scene, &s);
+        // Absorbed power integrates the collocated irradiance with the basis; the
+        // imbalance is the quadrature's error, measured 5.9e-3 (bilinear) and -4.0e-3
+        // (quadratic) at 1000 elements (constant elements: -7e-3).
+        let e = &out.solution.report.energy;
+        for c in 0..3 {
+            assert!(e.relative_imbalance[c].abs() < 1e-2, "{basis}: {e:?}");
+            assert!(e.escaped[c] > 0.05 * e.emitted[c], "{basis}: {e:?}");
+        }
+    }
+}
+
+#[test]
+fn bilinear_matches_the_reference_probes_on_the_cornell_box() {
+    let scene = cornell_box();
+    let probes = evaluate::load_probes(&data("cornell_box/probes.json")).unwrap();
+    let score = |basis: Basis, method: reconstruct::Method| {
+        let mut s = Settings::preset(Quality::Default);
+        s.resolution = Resolution::ElementCount(1000);
+        s.basis = basis;
+        s.reconstruct.method = method;
+        let out = run(&scene, &s);
+        let score = evaluate::score(&out.lit, &probes, Matching::default());
+        assert_eq!(score.unmatched, 0);
+        score.overall.rel_rms
+    };
+    let bilinear = score(Basis::Bilinear, reconstruct::Method::Gather);
+    let averaged = score(Basis::Constant, reconstruct::Method::Average);
+    let gathered = score(Basis::Constant, reconstruct::Method::Gather);
+    // Measured at 1000 elements: bilinear 3.78 %, constant with the final gather 3.05 %,
+    // constant averaged 9.44 %. The nodal values need no gather to beat averaging.
+    assert!(
+        (bilinear - gathered).abs() < 0.015,
+        "{bilinear} vs {gathered}"
+    );
+    assert!(bilinear < averaged / 2.0, "{bilinear} vs {averaged}");
+}
+
+#[test]
+fn basis_is_a_setting_of_files_and_flags() {
+    let file: Overrides = toml::from_str("basis = \"quadratic\"").unwrap();
+    assert_eq!(file.settings().basis, Basis::Quadratic);
+    let flags = Overrides {
+        basis: Some(Basis::Bilinear),
+        ..Default::default()
+    };
+    assert_eq!(file.then(&flags).settings().basis, Basis::Bilinear);
+    assert_eq!(Overrides::default().settings().basis, Basis::Constant);
+    assert!("cubic".parse::<Basis>().is_err());
+    // The hierarchical solver keeps constant elements and says so.
+    let mut s = settings(Basis::Bilinear, 0.2);
+    s.solver.method = solve::Method::Hierarchical;
+    let err = pipeline::run(&cornell_box(), &s, &Progress::none())
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("dense solver"), "{err}");
+}
