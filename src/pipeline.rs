@@ -67,7 +67,9 @@ pub struct Settings {
     pub hierarchy: HierarchicalSettings,
     /// Vertex reconstruction.
     pub reconstruct: ReconstructSettings,
-    /// How radiosity varies inside an element (dense solvers). Default constant.
+    /// How radiosity varies inside an element (dense solvers). Default constant. With a
+    /// higher-order basis the nodal values are the display's vertices and `reconstruct`
+    /// is not used.
     #[serde(default)]
     pub basis: Basis,
     /// Memory limit in bytes; `None`: 80 % of the memory available at start.
