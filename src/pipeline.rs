@@ -291,6 +291,8 @@ pub struct Report {
     pub estimated_bytes: u64,
     /// Peak resident memory of the process, bytes (0 where unknown).
     pub peak_memory_bytes: u64,
+    /// Higher-order bases: how far the solution departs from its next lower order.
+    pub error_estimate: Option<crate::mesh::basis::ErrorEstimate>,
     /// Time per stage, s.
     pub seconds: StageTimes,
 }
@@ -473,6 +475,7 @@ fn run_hierarchical(
         reconstruct: reconstruct_report,
         estimated_bytes,
         peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
+        error_estimate: None,
         seconds,
     };
     Ok(Output {
@@ -574,6 +577,7 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
         reconstruct: reconstruct_report,
         estimated_bytes,
         peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
+        error_estimate: None,
         seconds,
     };
     Ok(Output {
@@ -642,6 +646,7 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
     // Reconstruct: the nodes are the vertices.
     let (lit, reconstruct_report) =
         reconstruct::nodal::nodal(&mesh, &nodal, &solution.radiosity, Instant::now());
+    let error_estimate = nodal.error_estimate(&mesh, &solution.radiosity);
     seconds.reconstruct = reconstruct_report.seconds;
 
     let report = Report {
@@ -656,6 +661,7 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
         reconstruct: reconstruct_report,
         estimated_bytes,
         peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
+        error_estimate,
         seconds,
     };
     Ok(Output {
@@ -751,7 +757,15 @@ impl Report {
             memory::human(self.estimated_bytes),
             memory::human(self.peak_memory_bytes),
         );
-        summary + &links
+        let estimate = self.error_estimate.as_ref().map_or(String::new(), |e| {
+            format!(
+                "\x20 error         {:.2e} W/m^2 RMS ({:.1} %), {:.2e} largest: the solution against its next lower order\n",
+                e.rms,
+                100.0 * e.relative_rms,
+                e.max
+            )
+        });
+        summary + &links + &estimate
     }
 }
 

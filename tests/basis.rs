@@ -40,6 +40,9 @@ fn furnace_gives_e_over_one_minus_rho_at_every_node() {
             let out = run(&scene, &s);
             let nodes = out.nodes.as_ref().unwrap().len();
             assert_eq!(out.solution.radiosity.len(), nodes);
+            // A uniform field is its own lower order: the estimate vanishes.
+            let estimate = out.report.error_estimate.as_ref().unwrap();
+            assert!(estimate.max < 1e-5 * exact, "{basis}: {estimate:?}");
             for b in &out.solution.radiosity {
                 for c in b {
                     assert!(
@@ -137,6 +140,60 @@ fn error_falls_with_the_order_of_the_basis_on_the_ceiling_light() {
     assert!(
         quadratic_error < bilinear_error / 10.0,
         "{quadratic_error} vs {bilinear_error}"
+    );
+}
+
+/// The error estimate's relative RMS over the floor of the ceiling-light scene (the
+/// elements' estimates against their radiosity at the centre).
+fn lambert_estimate(basis: Basis, element_size: f64) -> f64 {
+    let scene = case_scene("case5a_ceiling_light");
+    let out = run(&scene, &settings(basis, element_size));
+    let estimate = out.report.error_estimate.as_ref().unwrap();
+    let nodal = out.nodes.as_ref().unwrap();
+    let (mut e2, mut b2) = (0.0, 0.0);
+    for (e, element) in out.mesh.elements.iter().enumerate() {
+        if scene.materials[element.material as usize].name != "floor" {
+            continue;
+        }
+        let (u, v) = if element.corner_count() == 4 {
+            (0.5, 0.5)
+        } else {
+            (1.0 / 3.0, 1.0 / 3.0)
+        };
+        let b = nodal.value_at(&out.mesh, e, u, v, &out.solution.radiosity)[0];
+        e2 += element.area as f64 * estimate.elements[e].powi(2);
+        b2 += element.area as f64 * b * b;
+    }
+    (e2 / b2).sqrt()
+}
+
+#[test]
+fn the_error_estimate_falls_with_h_and_tracks_the_lower_order() {
+    // Bilinear against its element means differs by h |grad B|: halving h halves it;
+    // quadratic against its bilinear interpolant by h^2 |B''|: a quarter. Each estimates
+    // the error of the order below, measured on the floor against Lambert's values.
+    // Measured on the floor: bilinear 1.20e-1 -> 5.88e-2 (2.04), quadratic 7.77e-3 ->
+    // 1.93e-3 (4.02); the lower orders' true RMS errors at h = 0.25 are 4.88e-2 and
+    // 5.30e-3 (the estimate takes each element's largest difference, so it runs above).
+    let (b1, b2) = (
+        lambert_estimate(Basis::Bilinear, 0.25),
+        lambert_estimate(Basis::Bilinear, 0.125),
+    );
+    let (q1, q2) = (
+        lambert_estimate(Basis::Quadratic, 0.25),
+        lambert_estimate(Basis::Quadratic, 0.125),
+    );
+    assert!((1.6..2.4).contains(&(b1 / b2)), "bilinear {b1} -> {b2}");
+    assert!((3.2..4.8).contains(&(q1 / q2)), "quadratic {q1} -> {q2}");
+    let constant_error = lambert_field_error(Basis::Constant, 0.25);
+    let bilinear_error = lambert_field_error(Basis::Bilinear, 0.25);
+    assert!(
+        (1.0..4.0).contains(&(b1 / constant_error)),
+        "{b1} vs {constant_error}"
+    );
+    assert!(
+        (1.0..4.0).contains(&(q1 / bilinear_error)),
+        "{q1} vs {bilinear_error}"
     );
 }
 

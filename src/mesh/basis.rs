@@ -303,6 +303,84 @@ impl NodalMesh {
     }
 }
 
+/// How far a higher-order solution departs from its next lower order, over a mesh: an
+/// estimate of the lower order's error, and so a bound on the order's own where the
+/// expansion converges.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ErrorEstimate {
+    /// Per element: the largest difference over its sample points and channels, W/m^2
+    /// (left out of serialised reports, which would grow with the mesh).
+    #[serde(skip)]
+    pub elements: Vec<f64>,
+    /// Largest element value, W/m^2.
+    pub max: f64,
+    /// Area-weighted RMS of the element values, W/m^2.
+    pub rms: f64,
+    /// `rms` over the area-weighted RMS of the radiosity itself.
+    pub relative_rms: f64,
+}
+
+impl NodalMesh {
+    /// The difference between the solution and its projection onto the next lower order,
+    /// element by element: bilinear against the element's mean (constant), quadratic
+    /// against the bilinear interpolant of its corner values (its hierarchical surplus).
+    /// Sampled at the nodes and between them (a 5 x 5 grid in local coordinates); `None`
+    /// for constant elements, which have no lower order.
+    pub fn error_estimate(&self, mesh: &Mesh, values: &[[f64; 3]]) -> Option<ErrorEstimate> {
+        if self.basis == Basis::Constant {
+            return None;
+        }
+        let grid: Vec<f64> = (0..=4).map(|k| k as f64 / 4.0).collect();
+        let (mut sum2, mut value2, mut area) = (0.0, 0.0, 0.0);
+        let mut elements = Vec::with_capacity(mesh.elements.len());
+        for (e, element) in mesh.elements.iter().enumerate() {
+            let len = element.corner_count();
+            let nodes: Vec<u32> = self.nodes_of(e).collect();
+            let mean: [f64; 3] = std::array::from_fn(|c| {
+                nodes[..len]
+                    .iter()
+                    .map(|&n| values[n as usize][c])
+                    .sum::<f64>()
+                    / len as f64
+            });
+            let mut worst = 0.0f64;
+            for &u in &grid {
+                for &v in &grid {
+                    if len == 3 && u + v > 1.0 + 1e-12 {
+                        continue;
+                    }
+                    let here = self.value_at(mesh, e, u, v, values);
+                    let lower = match self.basis {
+                        Basis::Quadratic => {
+                            let n = Basis::Bilinear.shape(len, u, v);
+                            std::array::from_fn(|c| {
+                                (0..len).map(|a| n[a] * values[nodes[a] as usize][c]).sum()
+                            })
+                        }
+                        _ => mean,
+                    };
+                    for c in 0..3 {
+                        worst = worst.max((here[c] - lower[c]).abs());
+                    }
+                }
+            }
+            let a = element.area as f64;
+            sum2 += a * worst * worst;
+            value2 += a * mean.iter().map(|x| x * x).sum::<f64>() / 3.0;
+            area += a;
+            elements.push(worst);
+        }
+        let rms = (sum2 / area.max(1e-300)).sqrt();
+        let scale = (value2 / area.max(1e-300)).sqrt();
+        Some(ErrorEstimate {
+            max: elements.iter().copied().fold(0.0, f64::max),
+            rms,
+            relative_rms: if scale > 0.0 { rms / scale } else { 0.0 },
+            elements,
+        })
+    }
+}
+
 /// Every element split into `m x m` sub-cells (quads: a grid in the bilinear map; triangles:
 /// `m^2` similar triangles), as a mesh whose elements keep their polygon order, with the
 /// parent element's shape functions at each sub-cell's centroid.
