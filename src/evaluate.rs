@@ -344,6 +344,51 @@ fn rel_err(got: &[f64; 3], expected: &[f64; 3]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// Relative RMS error of a solution's radiosity field (first channel) against an exact
+/// one, `sqrt(sum (B_h - B)^2 / sum B^2)` over 3 x 3 points in every element of `material`
+/// (a 6-point rule on triangles): the field as the basis represents it, the element value
+/// for constant elements, the interpolated nodal values for higher orders.
+pub fn field_error(
+    out: &crate::pipeline::Output,
+    material: u32,
+    exact: impl Fn(DVec3) -> f64,
+) -> f64 {
+    use crate::mesh::basis::local_point;
+    let quad = [1.0 / 6.0, 0.5, 5.0 / 6.0];
+    let triangle = [
+        (1.0 / 6.0, 1.0 / 6.0),
+        (2.0 / 3.0, 1.0 / 6.0),
+        (1.0 / 6.0, 2.0 / 3.0),
+        (0.5, 0.0),
+        (0.5, 0.5),
+        (0.0, 0.5),
+    ];
+    let (mut err2, mut ref2) = (0.0, 0.0);
+    for (e, element) in out.mesh.elements.iter().enumerate() {
+        if element.material != material {
+            continue;
+        }
+        let (corners, len) = out.mesh.corner_positions(element);
+        let points: Vec<(f64, f64)> = if len == 4 {
+            quad.iter()
+                .flat_map(|&u| quad.iter().map(move |&v| (u, v)))
+                .collect()
+        } else {
+            triangle.to_vec()
+        };
+        for (u, v) in points {
+            let b = exact(local_point(&corners[..len], u, v));
+            let got = match &out.nodes {
+                Some(nodal) => nodal.value_at(&out.mesh, e, u, v, &out.solution.radiosity)[0],
+                None => out.solution.radiosity[e][0],
+            };
+            err2 += (got - b).powi(2);
+            ref2 += b * b;
+        }
+    }
+    (err2 / ref2.max(1e-300)).sqrt()
+}
+
 /// A table of the score for people: per surface, then overall.
 pub fn format_score(score: &Score) -> String {
     let mut out = format!(

@@ -8,7 +8,7 @@ use common::{case_scene, data, run};
 use glam::DVec3;
 use radiosity::evaluate::{self, Matching};
 use radiosity::form_factor::kernel::point_to_polygon;
-use radiosity::mesh::basis::{local_point, Basis};
+use radiosity::mesh::basis::Basis;
 use radiosity::mesh::Resolution;
 use radiosity::pipeline::{Overrides, Quality, Settings};
 use radiosity::progress::Progress;
@@ -76,8 +76,8 @@ fn rows_sum_to_one_in_the_closed_cube() {
     }
 }
 
-/// Relative RMS error, over 3 x 3 points of every floor element, of the radiosity field
-/// represented by the solution, against Lambert's point values `B = pi Le F(x -> light)`.
+/// Relative RMS error on the floor of the radiosity field the solution represents, against
+/// Lambert's point values `B = pi Le F(x -> light)`.
 fn lambert_field_error(basis: Basis, element_size: f64) -> f64 {
     let scene = case_scene("case5a_ceiling_light");
     let out = run(&scene, &settings(basis, element_size));
@@ -92,26 +92,9 @@ fn lambert_field_error(basis: Basis, element_size: f64) -> f64 {
         .iter()
         .position(|m| m.name == "floor")
         .unwrap() as u32;
-    let (mut err2, mut ref2) = (0.0, 0.0);
-    for (e, element) in out.mesh.elements.iter().enumerate() {
-        if element.material != floor {
-            continue;
-        }
-        let (corners, len) = out.mesh.corner_positions(element);
-        for u in [1.0 / 6.0, 0.5, 5.0 / 6.0] {
-            for v in [1.0 / 6.0, 0.5, 5.0 / 6.0] {
-                let x = local_point(&corners[..len], u, v);
-                let exact = std::f64::consts::PI * point_to_polygon(x, DVec3::Z, &light, -DVec3::Z);
-                let got = match &out.nodes {
-                    Some(nodal) => nodal.value_at(&out.mesh, e, u, v, &out.solution.radiosity)[0],
-                    None => out.solution.radiosity[e][0],
-                };
-                err2 += (got - exact).powi(2);
-                ref2 += exact * exact;
-            }
-        }
-    }
-    (err2 / ref2).sqrt()
+    evaluate::field_error(&out, floor, |x| {
+        std::f64::consts::PI * point_to_polygon(x, DVec3::Z, &light, -DVec3::Z)
+    })
 }
 
 #[test]
