@@ -95,6 +95,7 @@ struct Common {
     /// Quality preset. preview: 400 elements, 4 shadow rays, averaged vertices;
     /// default: 2000 elements, 4 rays, gather on a 2x finer display mesh;
     /// high: 4000 elements, 4 rays, gather 2x; reference: 16000 elements, 4 rays, gather 2x
+    /// [default: default, or a scene file's]
     #[arg(long)]
     quality: Option<Quality>,
     /// Target number of elements [default: from the preset]
@@ -136,7 +137,7 @@ struct Common {
     /// or quadratic (plus edge midpoints and quad centres); dense solvers only [default: constant]
     #[arg(long)]
     basis: Option<Basis>,
-    /// Ray-casting backend: auto, embree, bvh
+    /// Ray-casting backend: auto, embree, bvh [default: auto]
     #[arg(long)]
     backend: Option<Backend>,
     /// Memory limit, e.g. 2GiB or 500MiB [default: 80% of available memory]
