@@ -35,7 +35,7 @@
 //! mapping of the PLY export's `red green blue` before its sRGB encoding (glTF colours are
 //! linear; viewers encode them for display).
 
-use super::LoadError;
+use super::{Files, LoadError};
 use crate::reconstruct::LitMesh;
 use crate::render::camera::MAX_DIMENSION;
 use crate::render::{tonemap, Camera};
@@ -66,24 +66,37 @@ pub fn load_gltf(path: &Path) -> Result<Scene, LoadError> {
 /// scene before building it.
 pub fn read_gltf(path: &Path) -> Result<SceneBuilder, LoadError> {
     let bytes = std::fs::read(path).map_err(|e| LoadError::io(path, e))?;
-    let name = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let base = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    parse(path, &bytes, base, &name)
+    let name = super::file_stem(path);
+    parse(path, &bytes, &super::folder(path), &name, Files::Disk)
 }
 
-/// Parses glTF or GLB bytes whose relative URIs are resolved in `base`; `path` names the
-/// input in errors.
+/// Parses glTF JSON or binary glTF bytes into a scene, as [`load_gltf`] reads a file, with
+/// no external files: buffers and images are the binary chunk or data URIs, and a URI that
+/// names a file is an error. `path` names the input in errors and the scene.
+pub fn parse_bytes(path: &Path, bytes: &[u8]) -> Result<Scene, LoadError> {
+    let name = super::file_stem(path);
+    parse(
+        path,
+        bytes,
+        &super::folder(path),
+        &name,
+        Files::Memory(&|_| None),
+    )?
+    .build()
+    .map_err(|source| LoadError::Scene {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Parses glTF or GLB bytes whose relative URIs are resolved in `base` and read from
+/// `files`; `path` names the input in errors.
 pub(crate) fn parse(
     path: &Path,
     bytes: &[u8],
     base: &Path,
     name: &str,
+    files: Files,
 ) -> Result<SceneBuilder, LoadError> {
     let bad = |message: String| LoadError::parse(path, None, &message);
     let named_glb = path
@@ -98,10 +111,11 @@ pub(crate) fn parse(
     let root = parse_json(path, json, bytes.starts_with(b"glTF"))?;
     check_attribute_accessors(&root).map_err(bad)?;
     let document = Document::from_json(root).map_err(|e| bad(e.to_string()))?;
-    let buffers = load_buffers(path, base, &document, blob)?;
+    let buffers = load_buffers(path, base, &document, blob, files)?;
     let mut reader = Reader {
         path,
         base,
+        files,
         buffers: &buffers,
         builder: SceneBuilder::new(name),
         materials: HashMap::new(),
@@ -223,6 +237,7 @@ fn load_buffers<'a>(
     base: &Path,
     document: &Document,
     blob: Option<&'a [u8]>,
+    files: Files,
 ) -> Result<Vec<Cow<'a, [u8]>>, LoadError> {
     let mut buffers = Vec::new();
     for buffer in document.buffers() {
@@ -236,7 +251,9 @@ fn load_buffers<'a>(
                     &format!("{what} is the binary chunk, which the file lacks"),
                 )
             })?),
-            ::gltf::buffer::Source::Uri(uri) => Cow::Owned(read_uri(path, base, uri, &what)?),
+            ::gltf::buffer::Source::Uri(uri) => {
+                Cow::Owned(read_uri(path, base, uri, &what, files)?)
+            }
         };
         if data.len() < buffer.length() {
             return Err(LoadError::parse(
@@ -255,7 +272,13 @@ fn load_buffers<'a>(
 }
 
 /// The bytes a URI names: a base64 `data:` URI, or a path relative to the input's folder.
-fn read_uri(path: &Path, base: &Path, uri: &str, what: &str) -> Result<Vec<u8>, LoadError> {
+fn read_uri(
+    path: &Path,
+    base: &Path,
+    uri: &str,
+    what: &str,
+    files: Files,
+) -> Result<Vec<u8>, LoadError> {
     let bad = |message: String| LoadError::parse(path, None, &format!("{what}: {message}"));
     if uri.starts_with("data:") {
         return ::gltf::buffer::Data::from_source(::gltf::buffer::Source::Uri(uri), None)
@@ -270,7 +293,7 @@ fn read_uri(path: &Path, base: &Path, uri: &str, what: &str) -> Result<Vec<u8>, 
     let relative = percent_decode(uri)
         .ok_or_else(|| bad(format!("URI '{uri}' is not UTF-8 once percent-decoded")))?;
     let file = base.join(relative);
-    std::fs::read(&file).map_err(|e| LoadError::io(&file, e))
+    files.read(&file).map_err(|e| LoadError::io(&file, e))
 }
 
 /// Decodes `%XX` escapes (a `%` not followed by two hex digits stays as it is).
@@ -527,6 +550,7 @@ fn mean_linear_rgb(image: &::image::DynamicImage) -> [f32; 3] {
 struct Reader<'a> {
     path: &'a Path,
     base: &'a Path,
+    files: Files<'a>,
     buffers: &'a [Cow<'a, [u8]>],
     builder: SceneBuilder,
     /// Scene material of each glTF material index.
@@ -733,7 +757,7 @@ impl Reader<'_> {
                 view_bytes(&view, self.buffers).map_err(|m| self.bad(format!("{what}: {m}")))?,
             ),
             ::gltf::image::Source::Uri { uri, .. } => {
-                Cow::Owned(read_uri(self.path, self.base, uri, &what)?)
+                Cow::Owned(read_uri(self.path, self.base, uri, &what, self.files)?)
             }
         };
         let decoded =
@@ -1065,7 +1089,7 @@ mod tests {
     }
 
     fn parse_bytes(bytes: &[u8]) -> Result<SceneBuilder, LoadError> {
-        parse(Path::new("t.gltf"), bytes, Path::new("."), "t")
+        parse(Path::new("t.gltf"), bytes, Path::new("."), "t", Files::Disk)
     }
 
     fn load(bytes: &[u8]) -> Result<Scene, LoadError> {
@@ -1494,7 +1518,7 @@ mod tests {
             let e = error(&glb[..cut]);
             assert!(e.contains("truncated binary glTF"), "cut {cut}: {e}");
         }
-        let e = parse(Path::new("t.glb"), b"{}", Path::new("."), "t")
+        let e = parse(Path::new("t.glb"), b"{}", Path::new("."), "t", Files::Disk)
             .unwrap_err()
             .to_string();
         assert!(e.contains("not binary glTF"), "{e}");

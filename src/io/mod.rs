@@ -2,6 +2,12 @@
 //! TOML scene files in; lit meshes (PLY, binary glTF) and PNG/EXR/PFM images out. Every
 //! output is written to a temporary file next to the target and renamed on success, so a
 //! failed run never leaves a partial file.
+//!
+//! Every reader also takes its input from memory (`obj::parse_bytes`, `ply::parse_bytes`,
+//! `gltf::parse_bytes`, `scene_file::parse_str`, and [`load_bytes`] by extension), with the
+//! files an input names (MTL libraries, included scene files, meshes) given by a closure:
+//! the file readers are thin wrappers over the same code, which the fuzz targets in `fuzz/`
+//! drive without touching the file system.
 
 pub mod gltf;
 pub mod image;
@@ -55,6 +61,54 @@ pub enum LoadError {
         /// File.
         path: PathBuf,
     },
+}
+
+/// Where the files an input names (MTL libraries, glTF buffers and images, included scene
+/// files and meshes) come from.
+#[derive(Clone, Copy)]
+pub(crate) enum Files<'a> {
+    /// The file system.
+    Disk,
+    /// Memory: a file's bytes by path (relative names joined to the naming file's folder),
+    /// `None` where there is no such file.
+    Memory(&'a dyn Fn(&Path) -> Option<Vec<u8>>),
+}
+
+impl Files<'_> {
+    /// The bytes of a file; a missing one is a [`std::io::ErrorKind::NotFound`] error.
+    pub(crate) fn read(&self, path: &Path) -> std::io::Result<Vec<u8>> {
+        match self {
+            Files::Disk => std::fs::read(path),
+            Files::Memory(files) => files(&normalize(path)).ok_or_else(|| {
+                std::io::Error::new(std::io::ErrorKind::NotFound, "no such file in memory")
+            }),
+        }
+    }
+
+    /// What identifies a file for finding cycles of includes: its canonical path on disk,
+    /// its path with `.` and `..` resolved in memory.
+    pub(crate) fn identity(&self, path: &Path) -> std::io::Result<PathBuf> {
+        match self {
+            Files::Disk => std::fs::canonicalize(path),
+            Files::Memory(_) => Ok(normalize(path)),
+        }
+    }
+}
+
+/// `path` with `.` components removed and `name/..` pairs resolved, without looking at the
+/// file system.
+fn normalize(path: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for c in path.components() {
+        match c {
+            std::path::Component::CurDir => {}
+            std::path::Component::ParentDir if out.file_name().is_some() => {
+                out.pop();
+            }
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 impl LoadError {
@@ -115,6 +169,91 @@ pub fn read_builder(path: &Path) -> Result<SceneBuilder, LoadError> {
             path: path.to_path_buf(),
         }),
     }
+}
+
+/// A mesh file's bytes (.obj, .ply, .gltf, .glb, by `path`'s extension) into an unvalidated
+/// builder, with the files it names from `files`.
+pub(crate) fn builder_from_bytes(
+    path: &Path,
+    bytes: &[u8],
+    files: Files,
+) -> Result<SceneBuilder, LoadError> {
+    match extension(path).as_deref() {
+        Some("obj") => Ok(obj::parse_builder(path, bytes, "", files)?.builder),
+        Some("ply") => ply::builder_from_bytes(path, bytes),
+        Some("gltf" | "glb") => gltf::parse(path, bytes, &folder(path), &file_stem(path), files),
+        _ => Err(LoadError::Format {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+/// Loads a scene from memory, as [`load`] loads a file: `bytes` are the contents of `path`
+/// (whose extension gives the format and which names the input in errors), and `files`
+/// gives the files it names by path (MTL libraries, included scene files, meshes; glTF
+/// buffers and images other than data URIs), relative names joined to the folder of the
+/// file naming them; `None` is a missing file.
+pub fn load_bytes(
+    path: &Path,
+    bytes: &[u8],
+    files: impl Fn(&Path) -> Option<Vec<u8>>,
+) -> Result<Loaded, LoadError> {
+    let files = Files::Memory(&files);
+    let scene =
+        match extension(path).as_deref() {
+            Some("toml") => {
+                let text = scene_file::decode(path, bytes)?;
+                let f = scene_file::parse_text(path, &text, files)?;
+                return Ok(Loaded {
+                    scene: f.scene,
+                    cameras: f.cameras,
+                    output: f.output,
+                    settings: f.settings,
+                });
+            }
+            Some("obj") => obj::parse_with(path, bytes, files)?,
+            Some("ply" | "gltf" | "glb") => builder_from_bytes(path, bytes, files)?
+                .build()
+                .map_err(|source| LoadError::Scene {
+                    path: path.to_path_buf(),
+                    source,
+                })?,
+            _ => {
+                return Err(LoadError::Format {
+                    path: path.to_path_buf(),
+                })
+            }
+        };
+    Ok(Loaded {
+        scene,
+        cameras: Vec::new(),
+        output: scene_file::Output::default(),
+        settings: crate::pipeline::Overrides::default(),
+    })
+}
+
+/// `bytes` as UTF-8 text, or an error at the line of the first byte that is not.
+pub(crate) fn utf8<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a str, LoadError> {
+    std::str::from_utf8(bytes).map_err(|e| {
+        let at = e.valid_up_to();
+        let line = bytes[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+        LoadError::parse(path, Some(line), &format!("not UTF-8 text (byte {at})"))
+    })
+}
+
+/// The folder relative names in `path` are resolved in (`.` for a bare file name).
+pub(crate) fn folder(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// The file name without its extension, as a scene name.
+pub(crate) fn file_stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
 }
 
 fn extension(path: &Path) -> Option<String> {

@@ -18,7 +18,7 @@
 //! report. Malformed statements, face indices that are 0 or out of range, non-finite
 //! coordinates and unusable faces (self-intersecting ones) are errors with `file:line`.
 
-use super::LoadError;
+use super::{Files, LoadError};
 use crate::scene::{
     default_material, Material, MaterialId, Scene, SceneBuilder, SceneError, DEFAULT_REFLECTANCE,
 };
@@ -29,19 +29,30 @@ use std::path::{Path, PathBuf};
 
 /// Reads an OBJ file and the MTL files it names.
 pub fn load_obj(path: &Path) -> Result<Scene, LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
-    let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let name = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let mtl_text = |mtl: &Path| -> Result<(PathBuf, String), LoadError> {
-        let p = dir.join(mtl);
-        std::fs::read_to_string(&p)
-            .map(|t| (p.clone(), t))
-            .map_err(|e| LoadError::io(&p, e))
-    };
-    parse(path, &text, &name, mtl_text)
+    let bytes = std::fs::read(path).map_err(|e| LoadError::io(path, e))?;
+    parse_with(path, &bytes, Files::Disk)
+}
+
+/// Parses an OBJ file's bytes into a scene, its MTL files given by `mtl`: `path` names the
+/// input in errors and is the file `mtllib` names are relative to, and `mtl` gets each name
+/// joined to its folder (`a.mtl` for `mtllib a.mtl` in `scene.obj`); `None` is a library
+/// that cannot be read, a warning as for a missing file.
+pub fn parse_bytes(
+    path: &Path,
+    bytes: &[u8],
+    mtl: impl Fn(&Path) -> Option<Vec<u8>>,
+) -> Result<Scene, LoadError> {
+    parse_with(path, bytes, Files::Memory(&mtl))
+}
+
+/// Parses OBJ bytes whose MTL files come from `files`, and builds the scene with every
+/// error located in the OBJ or MTL file.
+pub(crate) fn parse_with(path: &Path, bytes: &[u8], files: Files) -> Result<Scene, LoadError> {
+    let parsed = parse_builder(path, bytes, &super::file_stem(path), files)?;
+    parsed
+        .builder
+        .build()
+        .map_err(|e| locate_scene_error(path, &parsed.libraries, &parsed.face_lines, e))
 }
 
 /// The MTL files read and the materials they define.
@@ -52,45 +63,42 @@ struct Libraries {
     by_name: HashMap<String, MaterialId>,
 }
 
-/// Parses OBJ text whose MTL files come from `mtl_source` (path as written in `mtllib`).
-/// `mtl_source` failing with [`LoadError::Io`] means the library cannot be read: a warning.
-pub(crate) fn parse(
-    path: &Path,
-    text: &str,
-    name: &str,
-    mtl_source: impl Fn(&Path) -> Result<(PathBuf, String), LoadError>,
-) -> Result<Scene, LoadError> {
-    let parsed = parse_builder(path, text, name, mtl_source)?;
-    parsed
-        .builder
-        .build()
-        .map_err(|e| locate_scene_error(path, &parsed.libraries, &parsed.face_lines, e))
-}
-
 /// Reads an OBJ file and the MTL files it names into an unvalidated builder, for callers
 /// that add to the scene before building it.
 pub fn read_obj(path: &Path) -> Result<SceneBuilder, LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
-    let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let mtl_text = |mtl: &Path| -> Result<(PathBuf, String), LoadError> {
-        let p = dir.join(mtl);
-        std::fs::read_to_string(&p)
-            .map(|t| (p.clone(), t))
-            .map_err(|e| LoadError::io(&p, e))
-    };
-    Ok(parse_builder(path, &text, "", mtl_text)?.builder)
+    let bytes = std::fs::read(path).map_err(|e| LoadError::io(path, e))?;
+    Ok(parse_builder(path, &bytes, "", Files::Disk)?.builder)
 }
 
 /// OBJ text read into a builder, with what locates the builder's errors later.
-struct Parsed {
-    builder: SceneBuilder,
+pub(crate) struct Parsed {
+    pub(crate) builder: SceneBuilder,
     /// The MTL files read, with their text.
     libraries: Vec<(PathBuf, String)>,
     /// The OBJ line of each face.
     face_lines: Vec<usize>,
 }
 
-fn parse_builder(
+/// Reads OBJ bytes into a builder; MTL files come from `files`, relative to `path`'s folder.
+/// A library that cannot be read is a warning; one that is not UTF-8 or not MTL, an error.
+pub(crate) fn parse_builder(
+    path: &Path,
+    bytes: &[u8],
+    name: &str,
+    files: Files,
+) -> Result<Parsed, LoadError> {
+    let text = super::utf8(path, bytes)?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mtl_source = |mtl: &Path| -> Result<(PathBuf, String), LoadError> {
+        let p = dir.join(mtl);
+        let bytes = files.read(&p).map_err(|e| LoadError::io(&p, e))?;
+        let text = super::utf8(&p, &bytes)?.to_string();
+        Ok((p, text))
+    };
+    parse_text(path, text, name, mtl_source)
+}
+
+fn parse_text(
     path: &Path,
     text: &str,
     name: &str,
@@ -349,19 +357,11 @@ mod tests {
 
     /// Parses `obj` with MTL files from `(name, text)` pairs; other names are missing files.
     fn parse_with(obj: &str, mtls: &[(&str, &str)]) -> Result<Scene, LoadError> {
-        let mtls: Vec<(String, String)> = mtls
-            .iter()
-            .map(|(n, t)| (n.to_string(), t.to_string()))
-            .collect();
-        parse(Path::new("t.obj"), obj, "t", |p| {
+        parse_bytes(Path::new("t.obj"), obj.as_bytes(), |p| {
             let name = p.to_string_lossy();
-            match mtls.iter().find(|(n, _)| *n == name) {
-                Some((_, t)) => Ok((p.to_path_buf(), t.clone())),
-                None => Err(LoadError::io(
-                    p,
-                    std::io::Error::new(std::io::ErrorKind::NotFound, "not found"),
-                )),
-            }
+            mtls.iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| t.as_bytes().to_vec())
         })
     }
 

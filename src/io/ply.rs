@@ -42,7 +42,7 @@ use ply_rs_bw::ply::{
     ElementDef, Encoding, Header, PropertyAccess, PropertyAccessResult, PropertyType, ScalarType,
 };
 use std::collections::HashMap;
-use std::io::{BufReader, Seek, Write};
+use std::io::{BufRead, BufReader, Seek, Write};
 use std::path::Path;
 /// Writes a lit mesh; `colors` gives the display colour of each vertex.
 pub fn write_ply(path: &Path, mesh: &LitMesh, colors: &[[u8; 3]]) -> std::io::Result<()> {
@@ -102,10 +102,31 @@ pub fn load_ply(path: &Path) -> Result<Scene, LoadError> {
         })
 }
 
+/// Parses a PLY file's bytes into a scene, as [`load_ply`] reads a file; `path` names the
+/// input in errors and the scene.
+pub fn parse_bytes(path: &Path, bytes: &[u8]) -> Result<Scene, LoadError> {
+    builder_from_bytes(path, bytes)?
+        .build()
+        .map_err(|source| LoadError::Scene {
+            path: path.to_path_buf(),
+            source,
+        })
+}
+
 /// Reads a PLY file's faces and materials into a scene builder, not yet built: faces are
 /// numbered as in the file, and more (lights, for a PLY that has none) can be added.
 pub fn read_ply_scene(path: &Path) -> Result<SceneBuilder, LoadError> {
-    let raw = read_raw(path)?;
+    builder_of(path, read_raw(path)?)
+}
+
+/// A PLY file's bytes into a scene builder, as [`read_ply_scene`].
+pub(crate) fn builder_from_bytes(path: &Path, bytes: &[u8]) -> Result<SceneBuilder, LoadError> {
+    let raw = read_raw_from(path, std::io::Cursor::new(bytes), bytes.len() as u64)?;
+    builder_of(path, raw)
+}
+
+/// The faces and materials of a PLY file read into a builder.
+fn builder_of(path: &Path, raw: RawPly) -> Result<SceneBuilder, LoadError> {
     let layout = Layout::of(path, &raw.header)?;
     let bad = |message: String| LoadError::parse(path, None, &message);
     let positions = raw.positions(path)?;
@@ -449,11 +470,21 @@ impl RawPly {
     }
 }
 
-/// Reads the header, checks its counts against the file's size, then reads the elements.
+/// Reads a PLY file (see [`read_raw_from`]).
 fn read_raw(path: &Path) -> Result<RawPly, LoadError> {
     let file = std::fs::File::open(path).map_err(|e| LoadError::io(path, e))?;
     let file_len = file.metadata().map_err(|e| LoadError::io(path, e))?.len();
-    let mut reader = Reader::new(BufReader::new(file));
+    read_raw_from(path, BufReader::new(file), file_len)
+}
+
+/// Reads the header, checks its counts against the `file_len` bytes of the input, then
+/// reads the elements.
+fn read_raw_from<R: BufRead + Seek>(
+    path: &Path,
+    input: R,
+    file_len: u64,
+) -> Result<RawPly, LoadError> {
+    let mut reader = Reader::new(input);
     let header = Parser::<Skip>::new()
         .read_header(&mut reader)
         .map_err(|e| ply_error(path, &e, true))?;

@@ -41,7 +41,7 @@
 //! material, surface or camera name that matches nothing, a missing or cyclic include are
 //! errors that give `file:line:column`.
 
-use super::LoadError;
+use super::{Files, LoadError};
 use crate::pipeline::Overrides;
 use crate::render::Camera;
 use crate::scene::{Material, Scene, SceneBuilder};
@@ -170,7 +170,54 @@ struct OutputEntry {
 
 /// Reads a scene file and everything it names.
 pub fn load_scene_file(path: &Path) -> Result<SceneFile, LoadError> {
+    let size = std::fs::metadata(path)
+        .map_err(|e| LoadError::io(path, e))?
+        .len();
+    check_size(path, size)?;
+    let bytes = std::fs::read(path).map_err(|e| LoadError::io(path, e))?;
+    let text = decode(path, &bytes)?;
+    parse_text(path, &text, Files::Disk)
+}
+
+/// Parses a scene file's text, as [`load_scene_file`] reads a file, with the files it names
+/// (includes and meshes, and the files those name) given by `files`: `path` names the
+/// input in errors and is the file relative names are resolved against, and `files` gets
+/// each name joined to the folder of the file naming it, `.` and `..` resolved
+/// (`meshes/box.obj` for `path = "box.obj"` in `meshes/scene.toml`); `None` is a missing
+/// file.
+pub fn parse_str(
+    path: &Path,
+    text: &str,
+    files: impl Fn(&Path) -> Option<Vec<u8>>,
+) -> Result<SceneFile, LoadError> {
+    parse_text(path, text, Files::Memory(&files))
+}
+
+/// Refuses a scene file larger than [`MAX_FILE_BYTES`] before reading it.
+fn check_size(path: &Path, size: u64) -> Result<(), LoadError> {
+    if size > MAX_FILE_BYTES {
+        return Err(LoadError::parse(
+            path,
+            None,
+            &format!(
+                "{size} bytes is too large for a scene file (at most {MAX_FILE_BYTES}; meshes \
+                 go in their own files)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A scene file's bytes as text.
+pub(crate) fn decode(path: &Path, bytes: &[u8]) -> Result<std::sync::Arc<str>, LoadError> {
+    check_size(path, bytes.len() as u64)?;
+    Ok(super::utf8(path, bytes)?.into())
+}
+
+/// Reads a scene file's text and everything it names from `files`.
+pub(crate) fn parse_text(path: &Path, text: &str, files: Files) -> Result<SceneFile, LoadError> {
     let mut reader = Reader {
+        files,
         builder: None,
         cameras: Vec::new(),
         output: Output::default(),
@@ -179,11 +226,8 @@ pub fn load_scene_file(path: &Path) -> Result<SceneFile, LoadError> {
         materials: Vec::new(),
         chain: Vec::new(),
     };
-    reader.read(path)?;
-    let name = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    reader.read(path, text.into())?;
+    let name = super::file_stem(path);
     let mut builder = reader.builder.take().ok_or_else(|| {
         LoadError::parse(
             path,
@@ -225,7 +269,8 @@ struct Pending<T> {
     value: T,
 }
 
-struct Reader {
+struct Reader<'a> {
+    files: Files<'a>,
     builder: Option<SceneBuilder>,
     cameras: Vec<(String, Camera)>,
     output: Output,
@@ -253,9 +298,13 @@ impl<T> Pending<T> {
     }
 }
 
-impl Reader {
-    fn read(&mut self, path: &Path) -> Result<(), LoadError> {
-        let canonical = std::fs::canonicalize(path).map_err(|e| LoadError::io(path, e))?;
+impl Reader<'_> {
+    /// Reads the scene file `path`, whose text is `text`, and the files it includes.
+    fn read(&mut self, path: &Path, text: std::sync::Arc<str>) -> Result<(), LoadError> {
+        let canonical = self
+            .files
+            .identity(path)
+            .map_err(|e| LoadError::io(path, e))?;
         if self.chain.contains(&canonical) {
             return Err(LoadError::parse(
                 path,
@@ -270,28 +319,6 @@ impl Reader {
                 &format!("includes nest deeper than {MAX_INCLUDE_DEPTH} files"),
             ));
         }
-        let size = std::fs::metadata(path)
-            .map_err(|e| LoadError::io(path, e))?
-            .len();
-        if size > MAX_FILE_BYTES {
-            return Err(LoadError::parse(
-                path,
-                None,
-                &format!(
-                    "{size} bytes is too large for a scene file (at most {MAX_FILE_BYTES}; meshes go in their own files)"
-                ),
-            ));
-        }
-        let bytes = std::fs::read(path).map_err(|e| LoadError::io(path, e))?;
-        let text: std::sync::Arc<str> = String::from_utf8(bytes)
-            .map_err(|e| {
-                LoadError::parse(
-                    path,
-                    None,
-                    &format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
-                )
-            })?
-            .into();
         let file: File = toml::from_str(&text).map_err(|e| {
             at(
                 path,
@@ -306,13 +333,8 @@ impl Reader {
         self.chain.push(canonical);
         for include in &file.include {
             let target = dir.join(include.get_ref());
-            if !target.is_file() {
-                return Err(err(
-                    include.span(),
-                    &format!("included file {} not found", target.display()),
-                ));
-            }
-            self.read(&target)?;
+            let bytes = self.named_file(&target, "included file", &err, include.span())?;
+            self.read(&target, decode(&target, &bytes)?)?;
         }
         self.chain.pop();
 
@@ -338,13 +360,8 @@ impl Reader {
                     "a mesh cannot be a scene file (use include)",
                 ));
             }
-            if !target.is_file() {
-                return Err(err(
-                    m.path.span(),
-                    &format!("mesh {} not found", target.display()),
-                ));
-            }
-            let mesh = super::read_builder(&target)?;
+            let bytes = self.named_file(&target, "mesh", &err, m.path.span())?;
+            let mesh = super::builder_from_bytes(&target, &bytes, self.files)?;
             let [rx, ry, rz] = rotate.map(f32::to_radians);
             let rotation =
                 Mat3::from_rotation_z(rz) * Mat3::from_rotation_y(ry) * Mat3::from_rotation_x(rx);
@@ -464,6 +481,24 @@ impl Reader {
             self.settings = self.settings.then(&s);
         }
         Ok(())
+    }
+
+    /// The bytes of a file the scene file names at `span`; `what` it is, for errors.
+    fn named_file(
+        &self,
+        target: &Path,
+        what: &str,
+        err: &impl Fn(Range<usize>, &str) -> LoadError,
+        span: Range<usize>,
+    ) -> Result<Vec<u8>, LoadError> {
+        self.files.read(target).map_err(|e| {
+            let message = if e.kind() == std::io::ErrorKind::NotFound {
+                format!("{what} {} not found", target.display())
+            } else {
+                format!("{what} {} cannot be read: {e}", target.display())
+            };
+            err(span, &message)
+        })
     }
 
     fn camera_names(&self) -> String {

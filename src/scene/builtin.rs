@@ -2,7 +2,7 @@
 
 use super::{Scene, SceneError};
 use crate::render::Camera;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 const CORNELL_OBJ: &str = include_str!("cornell_box.obj");
 const CORNELL_MTL: &str = include_str!("cornell_box.mtl");
@@ -26,13 +26,12 @@ pub fn builtin(name: &str) -> Result<Scene, SceneError> {
 /// The Cornell box: the standard Cornell data geometry in metres, light 0.1 mm below the
 /// ceiling, with its camera (eye (0.278, 0.273, -0.8), vertical field of view 39.31 degrees).
 pub fn cornell_box() -> Scene {
-    let mut scene = crate::io::obj::parse(
-        Path::new("cornell_box.obj"),
-        CORNELL_OBJ,
-        "cornell-box",
-        |p| Ok((PathBuf::from(p), CORNELL_MTL.to_string())),
-    )
-    .expect("the built-in Cornell box is valid");
+    let mut scene =
+        crate::io::obj::parse_bytes(Path::new("cornell_box.obj"), CORNELL_OBJ.as_bytes(), |_| {
+            Some(CORNELL_MTL.as_bytes().to_vec())
+        })
+        .expect("the built-in Cornell box is valid");
+    scene.name = "cornell-box".into();
     scene.camera = Some(Camera::cornell_box());
     scene
 }
