@@ -10,7 +10,10 @@
 //!
 //! Conventions: `Kd` is the diffuse reflectance (linear RGB), `Ke` the emitted **radiance**
 //! W/(m^2 sr) (the pbrt/Mitsuba reading), so the emitted exitance is `E = pi * Ke`. MTL files
-//! are read through `tobj`, relative to the OBJ file's folder.
+//! are found relative to the OBJ file's folder. Read from them: `newmtl` (the rest of the
+//! line is the name), `Kd` and `Ke` as `r g b` or a single grey value (the format's `g` and
+//! `b` default to `r`); a material without `Kd` is black, without `Ke` dark. Other
+//! statements (`Ka`, `Ks`, `Ns`, `d`, `illum`, texture maps, ...) are ignored.
 //!
 //! Forgiving where a scene can still be rendered, strict elsewhere: a material library that
 //! cannot be read, a `usemtl` naming no known material, and faces before any `usemtl` get the
@@ -24,7 +27,6 @@ use crate::scene::{
 };
 use glam::Vec3;
 use std::collections::HashMap;
-use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
 
 /// Reads an OBJ file and the MTL files it names.
@@ -288,9 +290,7 @@ fn load_libraries(
                 }
                 Err(e) => return Err(e),
             };
-            let (materials, _) = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(&mtl)))
-                .map_err(|e| LoadError::parse(&mtl_path, None, &format!("malformed MTL: {e}")))?;
-            for m in materials {
+            for m in parse_mtl(&mtl_path, &mtl)? {
                 if let Some(first) = first_file.get(&m.name) {
                     builder.warning(format!(
                         "{}: material '{}' is defined again (first in {}): the first definition \
@@ -303,8 +303,8 @@ fn load_libraries(
                 }
                 let id = builder.material(Material {
                     name: m.name.clone(),
-                    reflectance: m.diffuse.unwrap_or([0.0; 3]),
-                    emission: m.emissive.unwrap_or([0.0; 3]),
+                    reflectance: m.reflectance.unwrap_or([0.0; 3]),
+                    emission: m.emission.unwrap_or([0.0; 3]),
                 });
                 first_file.insert(m.name.clone(), mtl_path.clone());
                 libraries.by_name.insert(m.name, id);
@@ -313,6 +313,63 @@ fn load_libraries(
         }
     }
     Ok(libraries)
+}
+
+/// A material as an MTL file defines it.
+struct MtlMaterial {
+    name: String,
+    /// `Kd`, where given.
+    reflectance: Option<[f32; 3]>,
+    /// `Ke`, where given.
+    emission: Option<[f32; 3]>,
+}
+
+/// Reads the materials of an MTL file (see the module documentation for what is read);
+/// malformed `newmtl`, `Kd` and `Ke` lines are errors at their line. Values are checked for
+/// range when the scene is built, which locates its errors back to these lines.
+fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, LoadError> {
+    let mut materials: Vec<MtlMaterial> = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let bad =
+            |what: &str| LoadError::parse(path, Some(n + 1), &format!("{what}: '{}'", line.trim()));
+        let mut words = line.split_whitespace();
+        let Some(keyword) = words.next() else {
+            continue;
+        };
+        match keyword {
+            "newmtl" => {
+                let name = line.trim_start()[keyword.len()..].trim();
+                if name.is_empty() {
+                    return Err(bad("newmtl needs a material name"));
+                }
+                materials.push(MtlMaterial {
+                    name: name.to_string(),
+                    reflectance: None,
+                    emission: None,
+                });
+            }
+            "Kd" | "Ke" => {
+                let Some(m) = materials.last_mut() else {
+                    return Err(bad(&format!("{keyword} before any newmtl")));
+                };
+                // Words after a `#` are a comment.
+                let values: Vec<&str> = words.take_while(|w| !w.starts_with('#')).collect();
+                let numbers: Option<Vec<f32>> = values.iter().map(|v| v.parse().ok()).collect();
+                let rgb = match numbers.as_deref() {
+                    Some(&[grey]) => [grey; 3],
+                    Some(&[r, g, b]) => [r, g, b],
+                    _ => return Err(bad(&format!("{keyword} needs 1 or 3 numbers"))),
+                };
+                if keyword == "Kd" {
+                    m.reflectance = Some(rgb);
+                } else {
+                    m.emission = Some(rgb);
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(materials)
 }
 
 /// Adds the file and line to a scene error: a face's line in the OBJ, or the MTL line of a
@@ -334,7 +391,9 @@ fn locate_scene_error(
                 for (n, line) in text.lines().enumerate() {
                     let mut t = line.split_whitespace();
                     match t.next() {
-                        Some("newmtl") => inside = t.next() == Some(material.as_str()),
+                        Some("newmtl") => {
+                            inside = line.trim_start()["newmtl".len()..].trim() == material
+                        }
                         Some(k) if inside && k == keyword => {
                             return LoadError::parse(p, Some(n + 1), &e.to_string())
                         }
