@@ -267,10 +267,24 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", message(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line. A cause whose text the message already holds is
+/// left out: the library's errors print their sources themselves.
+fn message(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let cause = cause.to_string();
+        if !text.contains(&cause) {
+            text.push_str(": ");
+            text.push_str(&cause);
+        }
+    }
+    text
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -395,7 +409,8 @@ fn solve_scene(
     } else {
         Progress::to(&sink)
     };
-    Ok(pipeline::run(scene, settings, &progress)?)
+    // The pipeline's errors (memory, convergence) are about the scene: say which.
+    pipeline::run(scene, settings, &progress).with_context(|| common.scene.clone())
 }
 
 /// Refuses outputs that cannot be written, would overwrite the input, or have the wrong type.

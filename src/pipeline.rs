@@ -168,6 +168,33 @@ impl Overrides {
         )
     }
 
+    /// Checks the values no run could use (a count of zero, a size or tolerance that is not
+    /// a positive number), which the stages would otherwise refuse only when they run:
+    /// scene files check their `[settings]` so, to say where the mistake is written.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |name: &str, value: Option<f64>| match value {
+            Some(x) if !(x.is_finite() && x > 0.0) => {
+                Err(format!("{name} must be a positive number, not {x}"))
+            }
+            _ => Ok(()),
+        };
+        positive("element_size", self.element_size)?;
+        positive("link_tolerance", self.link_tolerance)?;
+        positive("min_edge", self.min_edge)?;
+        if let Some(t) = self.tolerance.filter(|t| !(*t > 0.0 && *t < 1.0)) {
+            return Err(format!("tolerance must be in (0, 1), not {t}"));
+        }
+        for (name, value) in [
+            ("elements", self.elements),
+            ("max_iterations", self.max_iterations),
+        ] {
+            if value == Some(0) {
+                return Err(format!("{name} must be at least 1"));
+            }
+        }
+        Ok(())
+    }
+
     /// The preset (default quality unless set), with these changes.
     pub fn settings(&self) -> Settings {
         let mut s = Settings::preset(self.quality.unwrap_or(Quality::Default));
@@ -370,21 +397,24 @@ fn run_hierarchical(
     progress: &Progress,
 ) -> Result<Output, Error> {
     let mut seconds = StageTimes::default();
-    let t = Instant::now();
-    let (display, mesh_report) = mesh::mesh(scene, settings.resolution)?;
-    seconds.mesh = t.elapsed().as_secs_f64();
+    // Refuse before allocating what would not fit, the display mesh included.
     let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
-    let estimated_bytes = estimate_hierarchical_bytes(scene, display.elements.len());
+    let (h, planned) = mesh::plan(scene, settings.resolution)?;
+    let estimated_bytes = estimate_hierarchical_bytes(scene, planned);
     if estimated_bytes > limit {
         return Err(MemoryError {
             what: "the hierarchy and display mesh".into(),
-            elements: display.elements.len(),
+            elements: planned,
             needed: estimated_bytes,
             limit,
-            fit: (display.elements.len() as f64 * limit as f64 / estimated_bytes as f64) as usize,
+            fit: (planned as f64 * limit as f64 / estimated_bytes as f64) as usize,
         }
         .into());
     }
+    let t = Instant::now();
+    let (display, mesh_report) = mesh::mesh(scene, Resolution::ElementSize(h))?;
+    seconds.mesh = t.elapsed().as_secs_f64();
+    let estimated_bytes = estimate_hierarchical_bytes(scene, display.elements.len());
 
     let t = Instant::now();
     let visibility = Visibility::new(&scene_triangles(scene), settings.visibility)?;
@@ -466,13 +496,15 @@ fn run_hierarchical(
 fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
     let mut seconds = StageTimes::default();
 
+    // Refuse before allocating what would not fit: the matrix, before even the mesh.
+    let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
+    let (h, planned) = mesh::plan(scene, settings.resolution)?;
+    check_memory(planned, settings.solver.method, limit)?;
+
     // Mesh.
     let t = Instant::now();
-    let (mesh, mesh_report) = mesh::mesh(scene, settings.resolution)?;
+    let (mesh, mesh_report) = mesh::mesh(scene, Resolution::ElementSize(h))?;
     seconds.mesh = t.elapsed().as_secs_f64();
-
-    // Refuse before allocating what would not fit.
-    let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
     let estimated_bytes = check_memory(mesh.elements.len(), settings.solver.method, limit)?;
 
     // Visibility.

@@ -293,7 +293,9 @@ fn read_uri(
     let relative = percent_decode(uri)
         .ok_or_else(|| bad(format!("URI '{uri}' is not UTF-8 once percent-decoded")))?;
     let file = base.join(relative);
-    files.read(&file).map_err(|e| LoadError::io(&file, e))
+    files
+        .read(&file)
+        .map_err(|e| bad(format!("{} cannot be read: {e}", file.display())))
 }
 
 /// Decodes `%XX` escapes (a `%` not followed by two hex digits stays as it is).
@@ -1465,7 +1467,10 @@ mod tests {
     fn missing_external_files_are_named() {
         let bytes = br#"{"asset": {"version": "2.0"}, "buffers": [{"byteLength": 4, "uri": "no%20such.bin"}]}"#;
         let e = error(bytes);
-        assert!(e.starts_with("./no such.bin:"), "{e}");
+        assert!(
+            e.starts_with("t.gltf: buffer 0: ./no such.bin cannot be read:"),
+            "{e}"
+        );
         let bytes =
             br#"{"asset": {"version": "2.0"}, "buffers": [{"byteLength": 4, "uri": "x%FF.bin"}]}"#;
         assert!(error(bytes).contains("not UTF-8"));

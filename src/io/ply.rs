@@ -574,7 +574,12 @@ fn ply_error(path: &Path, e: &ParseError, lines: bool) -> LoadError {
             .to_string(),
         None => text,
     };
-    let text = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut text = text.split_whitespace().collect::<Vec<_>>().join(" ");
+    // The header grammar's own error is a debug dump of the parser's state: the line that
+    // failed, quoted before it, says enough.
+    if let Some(i) = text.find(" Error: ParseError {") {
+        text.truncate(i);
+    }
     let what = if e.kind() == std::io::ErrorKind::UnexpectedEof {
         "truncated PLY"
     } else {

@@ -99,7 +99,7 @@ struct File {
     #[serde(default)]
     cameras: BTreeMap<String, Spanned<CameraEntry>>,
     output: Option<OutputEntry>,
-    settings: Option<Overrides>,
+    settings: Option<Spanned<Overrides>>,
 }
 
 #[derive(Deserialize)]
@@ -361,7 +361,9 @@ impl Reader<'_> {
                 ));
             }
             let bytes = self.named_file(&target, "mesh", &err, m.path.span())?;
-            let mesh = super::builder_from_bytes(&target, &bytes, self.files)?;
+            // Where the mesh is named, then what is wrong inside it.
+            let mesh = super::builder_from_bytes(&target, &bytes, self.files)
+                .map_err(|e| err(m.path.span(), &format!("in mesh: {e}")))?;
             let [rx, ry, rz] = rotate.map(f32::to_radians);
             let rotation =
                 Mat3::from_rotation_z(rz) * Mat3::from_rotation_y(ry) * Mat3::from_rotation_x(rx);
@@ -478,7 +480,10 @@ impl Reader<'_> {
         }
 
         if let Some(s) = file.settings {
-            self.settings = self.settings.then(&s);
+            s.get_ref()
+                .validate()
+                .map_err(|m| err(s.span(), &format!("settings: {m}")))?;
+            self.settings = self.settings.then(s.get_ref());
         }
         Ok(())
     }

@@ -115,8 +115,10 @@ pub struct MeshReport {
     pub element_size: f64,
 }
 
-/// Meshes a scene at the given resolution.
-pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
+/// The element edge length a resolution gives on a scene, and how many elements meshing
+/// at it makes (at most: elements of zero area are left out): what [`mesh`] would build,
+/// known before anything is allocated.
+pub fn plan(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshError> {
     let h = match resolution {
         Resolution::ElementSize(h) if h.is_finite() && h > 0.0 => h,
         Resolution::ElementSize(h) => {
@@ -137,6 +139,12 @@ pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport),
             "element size {h} m gives {count} elements, too many"
         )));
     }
+    Ok((h, count))
+}
+
+/// Meshes a scene at the given resolution.
+pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
+    let (h, _) = plan(scene, resolution)?;
     let mut builder = Builder::default();
     for (index, polygon) in scene.polygons.iter().enumerate() {
         builder.polygon(index as u32, polygon, h);

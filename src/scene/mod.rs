@@ -7,8 +7,10 @@
 //! reflects, both sides block light.
 //!
 //! Input faces (from files or built-in scenes, through [`SceneBuilder`]) become polygons
-//! after a cleaning pass that every input path shares: non-finite coordinates are rejected
-//! with the face and its group; repeated vertices are merged and degenerate faces (within
+//! after a cleaning pass that every input path shares: non-finite coordinates and faces of
+//! more than [`MAX_FACE_VERTICES`] vertices are rejected with the face and its group, and
+//! scenes whose bounding box spans less than [`MIN_SCENE_SIZE`] or more than
+//! [`MAX_SCENE_SIZE`] as a whole (wrong units, or a stray far vertex); repeated vertices are merged and degenerate faces (within
 //! [`LENGTH_TOLERANCE`] times the scene's diagonal of a line) dropped and counted; non-planar
 //! convex faces are split into triangle fans; non-convex faces are triangulated by ear
 //! clipping in their plane and self-intersecting ones rejected; coincident duplicate faces
@@ -175,6 +177,20 @@ pub enum SceneError {
     /// Nothing emits light.
     #[error("no material emits light (set Ke > 0 on at least one material): the solution would be black")]
     NoEmitter,
+    /// The scene is too small or too large for the method's tolerances (wrong units?).
+    #[error(
+        "the scene is {diagonal:.3e} m across (bounding box {lo} to {hi}): scenes must span \
+         {MIN_SCENE_SIZE:e} to {MAX_SCENE_SIZE:e} m; wrong units? (a scene file's `scale` \
+         converts them)"
+    )]
+    Size {
+        /// Diagonal of the bounding box of every input vertex, m.
+        diagonal: f64,
+        /// Smallest corner of the bounding box, m.
+        lo: Vec3,
+        /// Largest corner of the bounding box, m.
+        hi: Vec3,
+    },
     /// An unknown built-in name.
     #[error("unknown built-in scene '{0}' (built-in scenes: {names})", names = builtin_names().join(", "))]
     UnknownBuiltin(String),
@@ -191,6 +207,21 @@ pub struct SceneBuilder {
     camera: Option<Camera>,
     warnings: Vec<String>,
 }
+
+/// Smallest scene diagonal accepted, m. The mesher welds nodes on a 1 um grid, so elements
+/// must stay well above a micrometre: a two-square scene solves correctly down to 1e-4 m at
+/// the `reference` preset's 16000 elements and gives wrong form factors at 1e-5 m.
+pub const MIN_SCENE_SIZE: f64 = 1e-3;
+
+/// Largest scene diagonal accepted, m: the same scene solves correctly up to 1e9 m and gives
+/// no form factors at all at 1e10 m; beyond 1e19 m areas overflow f32.
+pub const MAX_SCENE_SIZE: f64 = 1e7;
+
+/// Most vertices a face may have. Ear clipping costs up to the square of the count (a
+/// 10,000-vertex spiral takes 5 s, a 100,000-vertex star 80 s), and even a convex face
+/// makes at least as many elements as it has vertices, more than a whole scene has at the
+/// `default` preset.
+pub const MAX_FACE_VERTICES: usize = 4096;
 
 /// Angle between polygon normals above which two polygons are different surfaces.
 pub const CREASE_ANGLE_DEG: f32 = 20.0;
@@ -340,6 +371,14 @@ impl SceneBuilder {
                 let message = format!("{} vertices (need 3)", vertices.len());
                 return Err(face_error(index, *group, message));
             }
+            if vertices.len() > MAX_FACE_VERTICES {
+                let message = format!(
+                    "{} vertices, more than the {MAX_FACE_VERTICES} a face may have: split it \
+                     into smaller faces",
+                    vertices.len()
+                );
+                return Err(face_error(index, *group, message));
+            }
             if let Some((k, v)) = vertices.iter().enumerate().find(|(_, v)| !v.is_finite()) {
                 let message = format!("vertex {} is not finite: {v}", k + 1);
                 return Err(face_error(index, *group, message));
@@ -404,6 +443,13 @@ impl SceneBuilder {
         }
         if polygons.is_empty() {
             return Err(SceneError::Empty);
+        }
+        if !(MIN_SCENE_SIZE..=MAX_SCENE_SIZE).contains(&diagonal) {
+            return Err(SceneError::Size {
+                diagonal,
+                lo: lo.as_vec3(),
+                hi: hi.as_vec3(),
+            });
         }
         if !polygons
             .iter()
