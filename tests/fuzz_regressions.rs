@@ -23,6 +23,13 @@ const CASES: &[(&str, &str, Expect)] = &[
         "kd-without-values.mtl",
         Expect::Error("fuzz.mtl:7: Kd needs 1 or 3 numbers"),
     ),
+    // An image with neither `uri` nor `bufferView`: the gltf crate's `Image::source`
+    // unwrapped the missing URI.
+    (
+        "gltf",
+        "image-without-source.gltf",
+        Expect::Error("fuzz.gltf: image 0 must have exactly one of uri and bufferView"),
+    ),
 ];
 
 fn data(target: &str, file: &str) -> PathBuf {

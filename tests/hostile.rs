@@ -85,6 +85,7 @@ const CASES: &[(&str, &str, &str)] = &[
     ("float-indices.gltf", "float-indices.gltf", "expected an unsigned integer SCALAR"),
     ("overflowing-transform.gltf", "overflowing-transform.gltf", "non-finite position"),
     ("camera-absurd.gltf", "camera-absurd.gltf", "vertical field of view 57295.78 degrees"),
+    ("image-without-mime-type.gltf", "image-without-mime-type.gltf", "image 0: an image in a buffer view needs a mimeType"),
     ("texture-absurd-size.gltf", "texture-absurd-size.gltf", "image 0: Memory limit exceeded"),
     ("emission-negative.gltf", "emission-negative.gltf", "material 'dark': emitted radiance"),
     ("base-colour-above-one.gltf", "base-colour-above-one.gltf", "[2.0, 0.5, 0.5] outside [0, 1]"),

@@ -109,7 +109,8 @@ pub(crate) fn parse(
     }
     let (json, blob) = split_glb(bytes).map_err(bad)?;
     let root = parse_json(path, json, bytes.starts_with(b"glTF"))?;
-    check_attribute_accessors(&root).map_err(bad)?;
+    check_attribute_accessors(&root).map_err(&bad)?;
+    check_images(&root).map_err(&bad)?;
     let document = Document::from_json(root).map_err(|e| bad(e.to_string()))?;
     let buffers = load_buffers(path, base, &document, blob, files)?;
     let mut reader = Reader {
@@ -225,6 +226,28 @@ fn check_attribute_accessors(root: &::gltf::json::Root) -> Result<(), String> {
                         root.accessors.len()
                     ));
                 }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks that every image says where its data is, once, and gives the MIME type of data in
+/// a buffer view, as the specification asks: the `gltf` crate's image source assumes both
+/// and panics otherwise.
+fn check_images(root: &::gltf::json::Root) -> Result<(), String> {
+    for (i, image) in root.images.iter().enumerate() {
+        match (&image.uri, &image.buffer_view, &image.mime_type) {
+            (Some(_), None, _) | (None, Some(_), Some(_)) => {}
+            (None, Some(_), None) => {
+                return Err(format!(
+                    "image {i}: an image in a buffer view needs a mimeType"
+                ))
+            }
+            _ => {
+                return Err(format!(
+                    "image {i} must have exactly one of uri and bufferView"
+                ))
             }
         }
     }
