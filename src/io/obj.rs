@@ -10,7 +10,10 @@
 //!
 //! Conventions: `Kd` is the diffuse reflectance (linear RGB), `Ke` the emitted **radiance**
 //! W/(m^2 sr) (the pbrt/Mitsuba reading), so the emitted exitance is `E = pi * Ke`. MTL files
-//! are read through `tobj`, relative to the OBJ file's folder.
+//! are found relative to the OBJ file's folder. Read from them: `newmtl` (the rest of the
+//! line is the name), `Kd` and `Ke` as `r g b` or a single grey value (the format's `g` and
+//! `b` default to `r`); a material without `Kd` is black, without `Ke` dark. Other
+//! statements (`Ka`, `Ks`, `Ns`, `d`, `illum`, texture maps, ...) are ignored.
 //!
 //! Forgiving where a scene can still be rendered, strict elsewhere: a material library that
 //! cannot be read, a `usemtl` naming no known material, and faces before any `usemtl` get the
@@ -18,30 +21,40 @@
 //! report. Malformed statements, face indices that are 0 or out of range, non-finite
 //! coordinates and unusable faces (self-intersecting ones) are errors with `file:line`.
 
-use super::LoadError;
+use super::{Files, LoadError};
 use crate::scene::{
     default_material, Material, MaterialId, Scene, SceneBuilder, SceneError, DEFAULT_REFLECTANCE,
 };
 use glam::Vec3;
 use std::collections::HashMap;
-use std::io::{BufReader, Cursor};
 use std::path::{Path, PathBuf};
 
 /// Reads an OBJ file and the MTL files it names.
 pub fn load_obj(path: &Path) -> Result<Scene, LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
-    let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let name = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let mtl_text = |mtl: &Path| -> Result<(PathBuf, String), LoadError> {
-        let p = dir.join(mtl);
-        std::fs::read_to_string(&p)
-            .map(|t| (p.clone(), t))
-            .map_err(|e| LoadError::io(&p, e))
-    };
-    parse(path, &text, &name, mtl_text)
+    let bytes = std::fs::read(path).map_err(|e| LoadError::io(path, e))?;
+    parse_with(path, &bytes, Files::Disk)
+}
+
+/// Parses an OBJ file's bytes into a scene, its MTL files given by `mtl`: `path` names the
+/// input in errors and is the file `mtllib` names are relative to, and `mtl` gets each name
+/// joined to its folder (`a.mtl` for `mtllib a.mtl` in `scene.obj`); `None` is a library
+/// that cannot be read, a warning as for a missing file.
+pub fn parse_bytes(
+    path: &Path,
+    bytes: &[u8],
+    mtl: impl Fn(&Path) -> Option<Vec<u8>>,
+) -> Result<Scene, LoadError> {
+    parse_with(path, bytes, Files::Memory(&mtl))
+}
+
+/// Parses OBJ bytes whose MTL files come from `files`, and builds the scene with every
+/// error located in the OBJ or MTL file.
+pub(crate) fn parse_with(path: &Path, bytes: &[u8], files: Files) -> Result<Scene, LoadError> {
+    let parsed = parse_builder(path, bytes, &super::file_stem(path), files)?;
+    parsed
+        .builder
+        .build()
+        .map_err(|e| locate_scene_error(path, &parsed.libraries, &parsed.face_lines, e))
 }
 
 /// The MTL files read and the materials they define.
@@ -52,45 +65,42 @@ struct Libraries {
     by_name: HashMap<String, MaterialId>,
 }
 
-/// Parses OBJ text whose MTL files come from `mtl_source` (path as written in `mtllib`).
-/// `mtl_source` failing with [`LoadError::Io`] means the library cannot be read: a warning.
-pub(crate) fn parse(
-    path: &Path,
-    text: &str,
-    name: &str,
-    mtl_source: impl Fn(&Path) -> Result<(PathBuf, String), LoadError>,
-) -> Result<Scene, LoadError> {
-    let parsed = parse_builder(path, text, name, mtl_source)?;
-    parsed
-        .builder
-        .build()
-        .map_err(|e| locate_scene_error(path, &parsed.libraries, &parsed.face_lines, e))
-}
-
 /// Reads an OBJ file and the MTL files it names into an unvalidated builder, for callers
 /// that add to the scene before building it.
 pub fn read_obj(path: &Path) -> Result<SceneBuilder, LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|e| LoadError::io(path, e))?;
-    let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-    let mtl_text = |mtl: &Path| -> Result<(PathBuf, String), LoadError> {
-        let p = dir.join(mtl);
-        std::fs::read_to_string(&p)
-            .map(|t| (p.clone(), t))
-            .map_err(|e| LoadError::io(&p, e))
-    };
-    Ok(parse_builder(path, &text, "", mtl_text)?.builder)
+    let bytes = std::fs::read(path).map_err(|e| LoadError::io(path, e))?;
+    Ok(parse_builder(path, &bytes, "", Files::Disk)?.builder)
 }
 
 /// OBJ text read into a builder, with what locates the builder's errors later.
-struct Parsed {
-    builder: SceneBuilder,
+pub(crate) struct Parsed {
+    pub(crate) builder: SceneBuilder,
     /// The MTL files read, with their text.
     libraries: Vec<(PathBuf, String)>,
     /// The OBJ line of each face.
     face_lines: Vec<usize>,
 }
 
-fn parse_builder(
+/// Reads OBJ bytes into a builder; MTL files come from `files`, relative to `path`'s folder.
+/// A library that cannot be read is a warning; one that is not UTF-8 or not MTL, an error.
+pub(crate) fn parse_builder(
+    path: &Path,
+    bytes: &[u8],
+    name: &str,
+    files: Files,
+) -> Result<Parsed, LoadError> {
+    let text = super::utf8(path, bytes)?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mtl_source = |mtl: &Path| -> Result<(PathBuf, String), LoadError> {
+        let p = dir.join(mtl);
+        let bytes = files.read(&p).map_err(|e| LoadError::io(&p, e))?;
+        let text = super::utf8(&p, &bytes)?.to_string();
+        Ok((p, text))
+    };
+    parse_text(path, text, name, mtl_source)
+}
+
+fn parse_text(
     path: &Path,
     text: &str,
     name: &str,
@@ -280,9 +290,7 @@ fn load_libraries(
                 }
                 Err(e) => return Err(e),
             };
-            let (materials, _) = tobj::load_mtl_buf(&mut BufReader::new(Cursor::new(&mtl)))
-                .map_err(|e| LoadError::parse(&mtl_path, None, &format!("malformed MTL: {e}")))?;
-            for m in materials {
+            for m in parse_mtl(&mtl_path, &mtl)? {
                 if let Some(first) = first_file.get(&m.name) {
                     builder.warning(format!(
                         "{}: material '{}' is defined again (first in {}): the first definition \
@@ -295,8 +303,8 @@ fn load_libraries(
                 }
                 let id = builder.material(Material {
                     name: m.name.clone(),
-                    reflectance: m.diffuse.unwrap_or([0.0; 3]),
-                    emission: m.emissive.unwrap_or([0.0; 3]),
+                    reflectance: m.reflectance.unwrap_or([0.0; 3]),
+                    emission: m.emission.unwrap_or([0.0; 3]),
                 });
                 first_file.insert(m.name.clone(), mtl_path.clone());
                 libraries.by_name.insert(m.name, id);
@@ -305,6 +313,63 @@ fn load_libraries(
         }
     }
     Ok(libraries)
+}
+
+/// A material as an MTL file defines it.
+struct MtlMaterial {
+    name: String,
+    /// `Kd`, where given.
+    reflectance: Option<[f32; 3]>,
+    /// `Ke`, where given.
+    emission: Option<[f32; 3]>,
+}
+
+/// Reads the materials of an MTL file (see the module documentation for what is read);
+/// malformed `newmtl`, `Kd` and `Ke` lines are errors at their line. Values are checked for
+/// range when the scene is built, which locates its errors back to these lines.
+fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, LoadError> {
+    let mut materials: Vec<MtlMaterial> = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let bad =
+            |what: &str| LoadError::parse(path, Some(n + 1), &format!("{what}: '{}'", line.trim()));
+        let mut words = line.split_whitespace();
+        let Some(keyword) = words.next() else {
+            continue;
+        };
+        match keyword {
+            "newmtl" => {
+                let name = line.trim_start()[keyword.len()..].trim();
+                if name.is_empty() {
+                    return Err(bad("newmtl needs a material name"));
+                }
+                materials.push(MtlMaterial {
+                    name: name.to_string(),
+                    reflectance: None,
+                    emission: None,
+                });
+            }
+            "Kd" | "Ke" => {
+                let Some(m) = materials.last_mut() else {
+                    return Err(bad(&format!("{keyword} before any newmtl")));
+                };
+                // Words after a `#` are a comment.
+                let values: Vec<&str> = words.take_while(|w| !w.starts_with('#')).collect();
+                let numbers: Option<Vec<f32>> = values.iter().map(|v| v.parse().ok()).collect();
+                let rgb = match numbers.as_deref() {
+                    Some(&[grey]) => [grey; 3],
+                    Some(&[r, g, b]) => [r, g, b],
+                    _ => return Err(bad(&format!("{keyword} needs 1 or 3 numbers"))),
+                };
+                if keyword == "Kd" {
+                    m.reflectance = Some(rgb);
+                } else {
+                    m.emission = Some(rgb);
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(materials)
 }
 
 /// Adds the file and line to a scene error: a face's line in the OBJ, or the MTL line of a
@@ -326,7 +391,9 @@ fn locate_scene_error(
                 for (n, line) in text.lines().enumerate() {
                     let mut t = line.split_whitespace();
                     match t.next() {
-                        Some("newmtl") => inside = t.next() == Some(material.as_str()),
+                        Some("newmtl") => {
+                            inside = line.trim_start()["newmtl".len()..].trim() == material
+                        }
                         Some(k) if inside && k == keyword => {
                             return LoadError::parse(p, Some(n + 1), &e.to_string())
                         }
@@ -349,19 +416,11 @@ mod tests {
 
     /// Parses `obj` with MTL files from `(name, text)` pairs; other names are missing files.
     fn parse_with(obj: &str, mtls: &[(&str, &str)]) -> Result<Scene, LoadError> {
-        let mtls: Vec<(String, String)> = mtls
-            .iter()
-            .map(|(n, t)| (n.to_string(), t.to_string()))
-            .collect();
-        parse(Path::new("t.obj"), obj, "t", |p| {
+        parse_bytes(Path::new("t.obj"), obj.as_bytes(), |p| {
             let name = p.to_string_lossy();
-            match mtls.iter().find(|(n, _)| *n == name) {
-                Some((_, t)) => Ok((p.to_path_buf(), t.clone())),
-                None => Err(LoadError::io(
-                    p,
-                    std::io::Error::new(std::io::ErrorKind::NotFound, "not found"),
-                )),
-            }
+            mtls.iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, t)| t.as_bytes().to_vec())
         })
     }
 
