@@ -124,7 +124,7 @@ const CASES: &[(&str, &str, &str)] = &[
 ];
 
 /// Files that other cases name, not cases themselves.
-const HELPERS: &[&str] = &[
+const NAMED_BY_CASES: &[&str] = &[
     "lamp.mtl",
     "grey.mtl",
     "scene-mesh.obj",
@@ -211,8 +211,8 @@ fn every_file_in_the_folder_is_a_case_or_named_by_one() {
     for entry in std::fs::read_dir(hostile("")).unwrap().flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
         assert!(
-            CASES.iter().any(|(f, _, _)| *f == name) || HELPERS.contains(&name.as_str()),
-            "tests/data/hostile/{name} is neither a case nor a helper"
+            CASES.iter().any(|(f, _, _)| *f == name) || NAMED_BY_CASES.contains(&name.as_str()),
+            "tests/data/hostile/{name} is neither a case nor named by one"
         );
     }
     assert!(CASES.len() >= 30);
