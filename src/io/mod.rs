@@ -203,14 +203,7 @@ pub fn load_bytes(
         match extension(path).as_deref() {
             Some("toml") => {
                 let text = scene_file::decode(path, bytes)?;
-                let f = scene_file::parse_text(path, &text, files)?;
-                return Ok(Loaded {
-                    scene: f.scene,
-                    cameras: f.cameras,
-                    output: f.output,
-                    settings: f.settings,
-                    inputs: f.inputs,
-                });
+                return Ok(scene_file::parse_text(path, &text, files)?.into());
             }
             Some("obj") => obj::parse_with(path, bytes, files)?,
             Some("ply" | "gltf" | "glb") => builder_from_bytes(path, bytes, files)?
@@ -280,6 +273,18 @@ pub struct Loaded {
     pub inputs: Vec<PathBuf>,
 }
 
+impl From<scene_file::SceneFile> for Loaded {
+    fn from(f: scene_file::SceneFile) -> Self {
+        Loaded {
+            scene: f.scene,
+            cameras: f.cameras,
+            output: f.output,
+            settings: f.settings,
+            inputs: f.inputs,
+        }
+    }
+}
+
 impl Loaded {
     /// The camera named `name`, or an error that lists the names there are.
     pub fn camera(&self, name: &str) -> Result<crate::render::Camera, String> {
@@ -306,14 +311,7 @@ impl Loaded {
 pub fn load(name_or_path: &str) -> Result<Loaded, LoadError> {
     let path = Path::new(name_or_path);
     if extension(path).as_deref() == Some("toml") {
-        let f = scene_file::load_scene_file(path)?;
-        return Ok(Loaded {
-            scene: f.scene,
-            cameras: f.cameras,
-            output: f.output,
-            settings: f.settings,
-            inputs: f.inputs,
-        });
+        return Ok(scene_file::load_scene_file(path)?.into());
     }
     Ok(Loaded {
         scene: load_scene(name_or_path)?,
