@@ -141,7 +141,7 @@ struct Common {
     #[arg(long)]
     backend: Option<Backend>,
     /// Memory limit, e.g. 2GiB or 500MiB [default: 80% of available memory]
-    #[arg(long, value_parser = parse_bytes)]
+    #[arg(long, value_parser = radiosity::memory::parse_bytes)]
     memory_limit: Option<u64>,
     /// Seed of the shadow-ray sampling [default: 1]
     #[arg(long)]
@@ -210,10 +210,6 @@ fn parse_vec3(s: &str) -> Result<[f32; 3], String> {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
         _ => Err("expected three finite numbers x,y,z".into()),
     }
-}
-
-fn parse_bytes(s: &str) -> Result<u64, String> {
-    radiosity::memory::parse_bytes(s)
 }
 
 /// Progress bars on stderr, one per stage.

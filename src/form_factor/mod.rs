@@ -130,6 +130,20 @@ pub struct FormFactorReport {
     pub seconds: f64,
 }
 
+impl FormFactorReport {
+    /// The counts of two parts of one computation, added (the time is set at the end).
+    pub fn merge(self, other: FormFactorReport) -> FormFactorReport {
+        FormFactorReport {
+            pairs: self.pairs + other.pairs,
+            unoccluded_pairs: self.unoccluded_pairs + other.unoccluded_pairs,
+            rays: self.rays + other.rays,
+            blocked_rays: self.blocked_rays + other.blocked_rays,
+            buried_receivers: self.buried_receivers + other.buried_receivers,
+            seconds: 0.0,
+        }
+    }
+}
+
 /// Geometry of one element in the precision the kernel uses.
 #[derive(Clone, Debug)]
 pub struct ElementGeometry {
@@ -508,14 +522,7 @@ pub fn compute(
             progress.advance(Stage::FormFactors, k as u64);
             report
         })
-        .reduce(FormFactorReport::default, |a, b| FormFactorReport {
-            pairs: a.pairs + b.pairs,
-            unoccluded_pairs: a.unoccluded_pairs + b.unoccluded_pairs,
-            rays: a.rays + b.rays,
-            blocked_rays: a.blocked_rays + b.blocked_rays,
-            buried_receivers: a.buried_receivers + b.buried_receivers,
-            seconds: 0.0,
-        });
+        .reduce(FormFactorReport::default, FormFactorReport::merge);
     progress.finish(Stage::FormFactors);
     let report = FormFactorReport {
         seconds: start.elapsed().as_secs_f64(),

@@ -162,14 +162,7 @@ pub fn compute(
             progress.advance(Stage::FormFactors, k as u64);
             report
         })
-        .reduce(FormFactorReport::default, |a, b| FormFactorReport {
-            pairs: a.pairs + b.pairs,
-            unoccluded_pairs: a.unoccluded_pairs + b.unoccluded_pairs,
-            rays: a.rays + b.rays,
-            blocked_rays: a.blocked_rays + b.blocked_rays,
-            buried_receivers: a.buried_receivers + b.buried_receivers,
-            seconds: 0.0,
-        });
+        .reduce(FormFactorReport::default, FormFactorReport::merge);
     progress.finish(Stage::FormFactors);
     let visible = replace_buried_rows(nodal, &mut values, &buried);
     let report = FormFactorReport {

@@ -288,22 +288,13 @@ impl From<scene_file::SceneFile> for Loaded {
 impl Loaded {
     /// The camera named `name`, or an error that lists the names there are.
     pub fn camera(&self, name: &str) -> Result<crate::render::Camera, String> {
-        self.cameras
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, c)| c.clone())
-            .ok_or_else(|| {
-                let names: Vec<&str> = self.cameras.iter().map(|(n, _)| n.as_str()).collect();
-                format!(
-                    "no camera named '{name}' in {} (cameras: {})",
-                    self.scene.name,
-                    if names.is_empty() {
-                        "none".to_string()
-                    } else {
-                        names.join(", ")
-                    }
-                )
-            })
+        scene_file::find_camera(&self.cameras, name).ok_or_else(|| {
+            format!(
+                "no camera named '{name}' in {} (cameras: {})",
+                self.scene.name,
+                scene_file::camera_names(&self.cameras)
+            )
+        })
     }
 }
 
@@ -329,12 +320,7 @@ pub const LIT_MESH_EXTENSIONS: [&str; 2] = ["ply", "glb"];
 /// colours tone-mapped from its radiance `B / pi` (`exposure`: linear factor, automatic when
 /// `None`, as for images).
 pub fn write_lit_mesh(path: &Path, mesh: &LitMesh, exposure: Option<f32>) -> std::io::Result<()> {
-    match path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .as_deref()
-    {
+    match extension(path).as_deref() {
         Some("ply") => ply::write_lit_ply(path, mesh, exposure),
         Some("glb") => gltf::write_lit_glb(path, mesh, exposure),
         _ => Err(std::io::Error::new(

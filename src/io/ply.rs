@@ -632,25 +632,46 @@ struct RawVertex {
     radiosity: [f32; 3],
 }
 
+/// The slot of a colour or emission property, which vertices and faces both carry.
+fn shading_slot<'a>(
+    name: &str,
+    color: &'a mut [f32; 3],
+    emission: &'a mut [f32; 3],
+) -> Option<&'a mut f32> {
+    Some(match name {
+        "red" => &mut color[0],
+        "green" => &mut color[1],
+        "blue" => &mut color[2],
+        "emission_r" => &mut emission[0],
+        "emission_g" => &mut emission[1],
+        "emission_b" => &mut emission[2],
+        _ => return None,
+    })
+}
+
+/// Stores `value` in `slot`, if the property is one that is read.
+fn store(slot: Option<&mut f32>, value: f64) -> PropertyAccessResult {
+    match slot {
+        Some(slot) => {
+            *slot = value as f32;
+            PropertyAccessResult::Set
+        }
+        None => PropertyAccessResult::Ignored,
+    }
+}
+
 impl RawVertex {
     fn set(&mut self, name: &str, value: f64) -> PropertyAccessResult {
         let slot = match name {
-            "x" => &mut self.position[0],
-            "y" => &mut self.position[1],
-            "z" => &mut self.position[2],
-            "red" => &mut self.color[0],
-            "green" => &mut self.color[1],
-            "blue" => &mut self.color[2],
-            "emission_r" => &mut self.emission[0],
-            "emission_g" => &mut self.emission[1],
-            "emission_b" => &mut self.emission[2],
-            "radiosity_r" => &mut self.radiosity[0],
-            "radiosity_g" => &mut self.radiosity[1],
-            "radiosity_b" => &mut self.radiosity[2],
-            _ => return PropertyAccessResult::Ignored,
+            "x" => Some(&mut self.position[0]),
+            "y" => Some(&mut self.position[1]),
+            "z" => Some(&mut self.position[2]),
+            "radiosity_r" => Some(&mut self.radiosity[0]),
+            "radiosity_g" => Some(&mut self.radiosity[1]),
+            "radiosity_b" => Some(&mut self.radiosity[2]),
+            _ => shading_slot(name, &mut self.color, &mut self.emission),
         };
-        *slot = value as f32;
-        PropertyAccessResult::Set
+        store(slot, value)
     }
 }
 
@@ -673,17 +694,10 @@ struct RawFace {
 
 impl RawFace {
     fn set(&mut self, name: &str, value: f64) -> PropertyAccessResult {
-        let slot = match name {
-            "red" => &mut self.color[0],
-            "green" => &mut self.color[1],
-            "blue" => &mut self.color[2],
-            "emission_r" => &mut self.emission[0],
-            "emission_g" => &mut self.emission[1],
-            "emission_b" => &mut self.emission[2],
-            _ => return PropertyAccessResult::Ignored,
-        };
-        *slot = value as f32;
-        PropertyAccessResult::Set
+        store(
+            shading_slot(name, &mut self.color, &mut self.emission),
+            value,
+        )
     }
 
     fn set_indices<T: Into<i64>>(&mut self, name: &str, values: Vec<T>) -> PropertyAccessResult {

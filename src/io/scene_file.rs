@@ -240,8 +240,9 @@ pub(crate) fn parse_text(path: &Path, text: &str, files: Files) -> Result<SceneF
     })?;
     reader.apply_materials(&mut builder)?;
     reader.apply_emitters(&mut builder)?;
+    // The output camera's name was checked when it was read.
     let camera = match &reader.output.camera {
-        Some(name) => Some(reader.camera_named(name)?),
+        Some(name) => find_camera(&reader.cameras, name),
         None => reader.cameras.first().map(|(_, c)| c.clone()),
     };
     if let Some(c) = camera {
@@ -474,7 +475,7 @@ impl Reader<'_> {
                         c.span(),
                         &format!(
                             "no camera named '{name}' (cameras: {})",
-                            self.camera_names()
+                            camera_names(&self.cameras)
                         ),
                     ));
                 }
@@ -513,24 +514,6 @@ impl Reader<'_> {
             };
             err(span, &message)
         })
-    }
-
-    fn camera_names(&self) -> String {
-        let names: Vec<&str> = self.cameras.iter().map(|(n, _)| n.as_str()).collect();
-        if names.is_empty() {
-            "none".into()
-        } else {
-            names.join(", ")
-        }
-    }
-
-    fn camera_named(&self, name: &str) -> Result<Camera, LoadError> {
-        Ok(self
-            .cameras
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, c)| c.clone())
-            .expect("output camera names were checked when read"))
     }
 
     fn apply_materials(&self, builder: &mut SceneBuilder) -> Result<(), LoadError> {
@@ -616,4 +599,17 @@ fn list<'a>(names: impl Iterator<Item = &'a str>) -> String {
         s = "none".into();
     }
     s
+}
+
+/// The camera called `name` among `cameras`.
+pub(crate) fn find_camera(cameras: &[(String, Camera)], name: &str) -> Option<Camera> {
+    cameras
+        .iter()
+        .find(|(n, _)| n == name)
+        .map(|(_, c)| c.clone())
+}
+
+/// The names of `cameras`, for messages ("none" when there are none).
+pub(crate) fn camera_names(cameras: &[(String, Camera)]) -> String {
+    list(cameras.iter().map(|(n, _)| n.as_str()))
 }

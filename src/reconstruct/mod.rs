@@ -106,6 +106,19 @@ pub struct ReconstructReport {
     pub seconds: f64,
 }
 
+impl ReconstructReport {
+    /// The report of a display that cast no rays: `lit`'s counts, timed from `start`.
+    pub fn without_rays(lit: &LitMesh, start: Instant) -> ReconstructReport {
+        ReconstructReport {
+            vertices: lit.positions.len(),
+            triangles: lit.triangles.len(),
+            rays: 0,
+            buried_vertices: 0,
+            seconds: start.elapsed().as_secs_f64(),
+        }
+    }
+}
+
 /// Triangles and per-vertex normals of a mesh's elements (quads split along 0-2).
 fn display_topology(mesh: &Mesh) -> (Vec<[u32; 3]>, Vec<Vec3>) {
     let mut triangles = Vec::with_capacity(mesh.elements.len() * 2);
@@ -221,13 +234,7 @@ pub fn averaged(
     start: Instant,
 ) -> (LitMesh, ReconstructReport) {
     let lit = average(mesh, radiosity);
-    let report = ReconstructReport {
-        vertices: lit.positions.len(),
-        triangles: lit.triangles.len(),
-        rays: 0,
-        buried_vertices: 0,
-        seconds: start.elapsed().as_secs_f64(),
-    };
+    let report = ReconstructReport::without_rays(&lit, start);
     (lit, report)
 }
 

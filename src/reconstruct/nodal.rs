@@ -51,12 +51,6 @@ pub fn nodal(
         radiosity: radiosity.iter().map(|b| b.map(|x| x as f32)).collect(),
         triangles,
     };
-    let report = ReconstructReport {
-        vertices: lit.positions.len(),
-        triangles: lit.triangles.len(),
-        rays: 0,
-        buried_vertices: 0,
-        seconds: start.elapsed().as_secs_f64(),
-    };
+    let report = ReconstructReport::without_rays(&lit, start);
     (lit, report)
 }
