@@ -440,11 +440,6 @@ fn run_hierarchical(
         .into());
     }
     let t = Instant::now();
-    let (display, mesh_report) = mesh::mesh(scene, Resolution::ElementSize(h))?;
-    seconds.mesh = t.elapsed().as_secs_f64();
-    let estimated_bytes = estimate_hierarchical_bytes(scene, display.elements.len());
-
-    let t = Instant::now();
     let visibility = Visibility::new(&scene_triangles(scene), settings.visibility)?;
     seconds.visibility = t.elapsed().as_secs_f64();
 
@@ -458,18 +453,25 @@ fn run_hierarchical(
     seconds.form_factors = solved.report.refine_seconds;
     seconds.solve = solve_report.seconds - solved.report.refine_seconds;
 
+    // The display follows the leaves, split further to the resolution's element size, and
+    // is made conforming so that neighbours split to different depths leave no cracks.
+    let t = Instant::now();
+    let (cells, leaves) = solved.hierarchy.display_cells(h as f32);
+    let (display, cell_of) = mesh::conforming(scene, &cells);
+    drop(cells);
+    let mesh_report = MeshReport {
+        elements: display.elements.len(),
+        nodes: display.nodes.len(),
+        element_size: h,
+    };
+    seconds.mesh = t.elapsed().as_secs_f64();
+
     let (lit, reconstruct_report) = match settings.reconstruct.method {
         reconstruct::Method::Average => {
             let t = Instant::now();
-            let values: Vec<[f64; 3]> = display
-                .elements
+            let values: Vec<[f64; 3]> = cell_of
                 .iter()
-                .map(|e| {
-                    solved
-                        .hierarchy
-                        .locate(e.polygon, e.centroid)
-                        .map_or([0.0; 3], |id| solved.radiosity[id as usize])
-                })
+                .map(|&c| solved.radiosity[leaves[c as usize] as usize])
                 .collect();
             reconstruct::averaged(&display, &values, t)
         }

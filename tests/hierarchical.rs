@@ -117,4 +117,12 @@ fn the_closed_room_absorbs_what_it_emits() {
     );
     let h = out.report.hierarchy.as_ref().unwrap();
     assert!(h.cluster_links > 0, "{h:?}");
+    // The display follows the leaves (the floor alone is one polygon split into hundreds),
+    // so each leaf gives at least one displayed triangle.
+    assert!(
+        out.lit.triangles.len() >= h.leaves && out.report.mesh.elements >= h.leaves,
+        "{} triangles for {} leaves",
+        out.lit.triangles.len(),
+        h.leaves
+    );
 }

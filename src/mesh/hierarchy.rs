@@ -120,6 +120,9 @@ pub struct Hierarchy {
     root_start: Vec<u32>,
 }
 
+/// Deepest subdivision of a display cell below its patch root.
+const DISPLAY_DEPTH: u8 = 24;
+
 /// Six-direction weights of a unit vector: `w[2a] = max(0, w_a)`, `w[2a + 1] = max(0, -w_a)`.
 pub fn axis_weights(w: Vec3) -> [f32; 6] {
     [
@@ -379,28 +382,8 @@ impl Hierarchy {
     pub fn subdivide(&mut self, id: NodeId) -> NodeId {
         let n = &self.nodes[id as usize];
         debug_assert!(n.is_leaf());
-        let c = n.corners;
         let (polygon, material, normal, depth) = (n.polygon, n.material, n.normal, n.depth + 1);
-        let mid = |a: usize, b: usize| (c[a] + c[b]) / 2.0;
-        let pieces: Vec<([Vec3; 4], usize)> = if n.len == 4 {
-            let m = (c[0] + c[1] + c[2] + c[3]) / 4.0;
-            let (ab, bc, cd, da) = (mid(0, 1), mid(1, 2), mid(2, 3), mid(3, 0));
-            vec![
-                ([c[0], ab, m, da], 4),
-                ([ab, c[1], bc, m], 4),
-                ([m, bc, c[2], cd], 4),
-                ([da, m, cd, c[3]], 4),
-            ]
-        } else {
-            let (ab, bc, ca) = (mid(0, 1), mid(1, 2), mid(2, 0));
-            let z = Vec3::ZERO;
-            vec![
-                ([c[0], ab, ca, z], 3),
-                ([ab, c[1], bc, z], 3),
-                ([ca, bc, c[2], z], 3),
-                ([ab, bc, ca, z], 3),
-            ]
-        };
+        let pieces = super::split_cell(&n.corners, n.len as usize);
         let first = self.nodes.len() as NodeId;
         for (corners, len) in pieces {
             self.nodes.push(Hierarchy::patch(
@@ -449,6 +432,36 @@ impl Hierarchy {
     /// The leaves (unsplit patches).
     pub fn leaves(&self) -> impl Iterator<Item = NodeId> + '_ {
         (0..self.nodes.len() as NodeId).filter(|&id| self.nodes[id as usize].is_leaf())
+    }
+
+    /// The leaves as display cells, each split further (as [`Hierarchy::subdivide`] would)
+    /// until no edge is longer than `max_edge`, with the leaf each cell lies in; for
+    /// [`super::conforming`].
+    pub fn display_cells(&self, max_edge: f32) -> (Vec<super::Cell>, Vec<NodeId>) {
+        let (mut cells, mut leaves) = (Vec::new(), Vec::new());
+        let mut stack = Vec::new();
+        for id in self.leaves() {
+            let n = &self.nodes[id as usize];
+            stack.push((n.corners, n.len as usize, n.depth));
+            while let Some((corners, len, depth)) = stack.pop() {
+                let longest = (0..len)
+                    .map(|k| corners[k].distance(corners[(k + 1) % len]))
+                    .fold(0.0, f32::max);
+                if longest > max_edge && depth < DISPLAY_DEPTH {
+                    for (c, l) in super::split_cell(&corners, len) {
+                        stack.push((c, l, depth + 1));
+                    }
+                } else {
+                    cells.push(super::Cell {
+                        polygon: n.polygon,
+                        corners,
+                        len,
+                    });
+                    leaves.push(id);
+                }
+            }
+        }
+        (cells, leaves)
     }
 
     /// The unsplit patches as a mesh of elements, in node order (corners not shared between

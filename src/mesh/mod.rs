@@ -214,6 +214,101 @@ fn size_for_count(scene: &Scene, target: usize) -> f64 {
     }
 }
 
+/// A convex planar cell of an input polygon (3 or 4 corners used, counter-clockwise), to be
+/// meshed by [`conforming`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cell {
+    /// Input polygon the cell lies on.
+    pub polygon: u32,
+    /// Corners.
+    pub corners: [Vec3; 4],
+    /// Number of corners used.
+    pub len: usize,
+}
+
+/// The corners of the four cells a cell splits into: a quad at its edge midpoints and
+/// centre, a triangle at its edge midpoints (the middle triangle last).
+pub fn split_cell(c: &[Vec3; 4], len: usize) -> [([Vec3; 4], usize); 4] {
+    let mid = |a: usize, b: usize| (c[a] + c[b]) / 2.0;
+    if len == 4 {
+        let m = (c[0] + c[1] + c[2] + c[3]) / 4.0;
+        let (ab, bc, cd, da) = (mid(0, 1), mid(1, 2), mid(2, 3), mid(3, 0));
+        [
+            ([c[0], ab, m, da], 4),
+            ([ab, c[1], bc, m], 4),
+            ([m, bc, c[2], cd], 4),
+            ([da, m, cd, c[3]], 4),
+        ]
+    } else {
+        let (ab, bc, ca) = (mid(0, 1), mid(1, 2), mid(2, 0));
+        let z = Vec3::ZERO;
+        [
+            ([c[0], ab, ca, z], 3),
+            ([ab, c[1], bc, z], 3),
+            ([ca, bc, c[2], z], 3),
+            ([ab, bc, ca, z], 3),
+        ]
+    }
+}
+
+/// Deepest chain of edge midpoints [`conforming`] follows (far below f32 resolution).
+const MAX_EDGE_DEPTH: usize = 40;
+
+/// A mesh of cells made by repeated [`split_cell`] (cells of one surface may be split to
+/// different depths), without T-vertices: a corner of one cell that lies at a midpoint,
+/// midpoint of a midpoint, and so on, of another cell's edge in the same surface is
+/// inserted into that edge, and a cell so given extra points becomes a fan of triangles
+/// about its centroid. Returns the mesh and, per element, the index of its cell.
+pub fn conforming(scene: &Scene, cells: &[Cell]) -> (Mesh, Vec<u32>) {
+    let mut builder = Builder::default();
+    for cell in cells {
+        let surface = scene.polygons[cell.polygon as usize].surface;
+        for c in &cell.corners[..cell.len] {
+            builder.node(surface, c.as_dvec3());
+        }
+    }
+    let mut cell_of = Vec::with_capacity(cells.len());
+    let mut ring: Vec<Vec3> = Vec::new();
+    for (index, cell) in cells.iter().enumerate() {
+        let polygon = &scene.polygons[cell.polygon as usize];
+        let corners = &cell.corners[..cell.len];
+        ring.clear();
+        for k in 0..cell.len {
+            ring.push(corners[k]);
+            builder.midpoints(
+                polygon.surface,
+                corners[k],
+                corners[(k + 1) % cell.len],
+                0,
+                &mut ring,
+            );
+        }
+        let before = builder.elements.len();
+        if ring.len() == cell.len {
+            let c: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
+            builder.element(cell.polygon, polygon, &c);
+        } else {
+            let c64: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
+            let centre = polygon_centroid(&c64);
+            for k in 0..ring.len() {
+                let (a, b) = (ring[k].as_dvec3(), ring[(k + 1) % ring.len()].as_dvec3());
+                builder.element(cell.polygon, polygon, &[a, b, centre]);
+            }
+        }
+        cell_of.resize(
+            cell_of.len() + builder.elements.len() - before,
+            index as u32,
+        );
+    }
+    let mesh = Mesh {
+        nodes: builder.nodes,
+        node_surface: builder.node_surface,
+        elements: builder.elements,
+        element_size: 0.0,
+    };
+    (mesh, cell_of)
+}
+
 #[derive(Default)]
 struct Builder {
     nodes: Vec<Vec3>,
@@ -225,9 +320,7 @@ struct Builder {
 
 impl Builder {
     fn node(&mut self, surface: SurfaceId, p: DVec3) -> u32 {
-        // 1 um quantum: far below any element size, far above f32 rounding of room-scale
-        // coordinates.
-        let key = (surface, (p * 1e6).round().as_i64vec3().to_array());
+        let key = Builder::key(surface, p);
         let nodes = &mut self.nodes;
         let node_surface = &mut self.node_surface;
         *self.lookup.entry(key).or_insert_with(|| {
@@ -235,6 +328,28 @@ impl Builder {
             node_surface.push(surface);
             (nodes.len() - 1) as u32
         })
+    }
+
+    fn key(surface: SurfaceId, p: DVec3) -> (SurfaceId, [i64; 3]) {
+        // 1 um quantum: far below any element size, far above f32 rounding of room-scale
+        // coordinates.
+        (surface, (p * 1e6).round().as_i64vec3().to_array())
+    }
+
+    /// Appends to `ring`, in order from `a` to `b`, the existing nodes at the midpoints of
+    /// the edge, of its halves, and so on.
+    fn midpoints(&self, surface: SurfaceId, a: Vec3, b: Vec3, depth: usize, ring: &mut Vec<Vec3>) {
+        let m = (a + b) / 2.0;
+        if depth >= MAX_EDGE_DEPTH
+            || !self
+                .lookup
+                .contains_key(&Builder::key(surface, m.as_dvec3()))
+        {
+            return;
+        }
+        self.midpoints(surface, a, m, depth + 1, ring);
+        ring.push(m);
+        self.midpoints(surface, m, b, depth + 1, ring);
     }
 
     fn element(&mut self, index: u32, polygon: &Polygon, corners: &[DVec3]) {
@@ -322,6 +437,81 @@ pub fn polygon_centroid(corners: &[DVec3]) -> DVec3 {
 mod tests {
     use super::*;
     use crate::scene::cornell_box;
+
+    #[test]
+    fn conforming_cells_leave_no_t_vertices_within_or_across_polygons() {
+        // Two unit squares side by side in one surface, and a triangle apart; cells split to
+        // different depths on either side of the shared edge x = 1.
+        let (mut b, m) = crate::scene::unit_square_builder();
+        let (p, q) = (Vec3::new(2.0, 0.0, 0.0), Vec3::new(2.0, 1.0, 0.0));
+        b.face("g", vec![Vec3::X, p, q, Vec3::new(1.0, 1.0, 0.0)], m);
+        b.face(
+            "t",
+            vec![
+                Vec3::new(3.0, 0.0, 0.0),
+                Vec3::new(4.0, 0.0, 0.0),
+                Vec3::new(3.0, 1.0, 0.0),
+            ],
+            m,
+        );
+        let scene = b.build().unwrap();
+        assert_eq!(scene.polygons[0].surface, scene.polygons[1].surface);
+        let cell = |i: usize| {
+            let v = &scene.polygons[i].vertices;
+            let mut corners = [Vec3::ZERO; 4];
+            corners[..v.len()].copy_from_slice(v);
+            Cell {
+                polygon: i as u32,
+                corners,
+                len: v.len(),
+            }
+        };
+        let split = |c: Cell| {
+            split_cell(&c.corners, c.len).map(|(corners, len)| Cell { corners, len, ..c })
+        };
+        let mut cells = Vec::new();
+        // Left square: four children, the top-right one split again (its corners reach the
+        // shared edge at y = 0.75) and one grandchild once more.
+        let [a, bb, cc, d] = split(cell(0));
+        let [g0, g1, g2, g3] = split(cc);
+        cells.extend([a, bb, d, g0, g1, g3]);
+        cells.extend(split(g2));
+        // Right square whole; triangle split once, its middle child again.
+        cells.push(cell(1));
+        let [t0, t1, t2, t3] = split(cell(2));
+        cells.extend([t0, t1, t2]);
+        cells.extend(split(t3));
+        let (mesh, cell_of) = conforming(&scene, &cells);
+        assert_eq!(cell_of.len(), mesh.elements.len());
+        let total: f32 = mesh.elements.iter().map(|e| e.area).sum();
+        assert!((total - 2.5).abs() < 1e-5, "{total}");
+        // Every edge inside a surface has its twin running the other way; the others lie on
+        // the outline of the two squares or of the triangle.
+        let mut edges = std::collections::HashSet::new();
+        for e in &mesh.elements {
+            let c = e.corners();
+            for k in 0..c.len() {
+                edges.insert((c[k], c[(k + 1) % c.len()]));
+            }
+        }
+        for &(i, j) in &edges {
+            if edges.contains(&(j, i)) {
+                continue;
+            }
+            let (u, v) = (mesh.nodes[i as usize], mesh.nodes[j as usize]);
+            let on = |f: fn(Vec3) -> bool| f(u) && f(v);
+            let outline = on(|x| x.y == 0.0)
+                || on(|x| x.y == 1.0 && x.x <= 2.0)
+                || on(|x| x.x == 0.0 || x.x == 2.0)
+                || on(|x| x.x == 3.0)
+                || on(|x| (x.x - 3.0 + x.y - 1.0).abs() < 1e-6);
+            assert!(outline, "open edge {u} -> {v}");
+        }
+        // The right square (cell 10) took the left's points on x = 1 (y = 0.5, 0.75, 0.875):
+        // a ring of seven points, fanned into seven triangles about its centroid.
+        let right = cell_of.iter().filter(|&&c| c == 10).count();
+        assert_eq!(right, 7);
+    }
 
     #[test]
     fn elements_cover_the_polygons_exactly() {
