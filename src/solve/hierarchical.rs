@@ -44,6 +44,10 @@ const MAX_DEPTH: u8 = 20;
 /// (`room-10k`: the same probe error, 18 % less time than refining until nothing changes).
 const SETTLED: f64 = 0.01;
 
+/// How close two successive ratios of change must be, relatively, for the solver to
+/// extrapolate.
+const STEADY: f64 = 0.05;
+
 /// Settings of the hierarchical solver.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -146,6 +150,8 @@ struct Solver<'a> {
     total: Vec<[f64; 3]>,
     /// Per patch root: the part of `total` that came through clusters.
     from_clusters: Vec<[f64; 3]>,
+    /// Extrapolation factor of the next pull's leaves (0: a plain Jacobi sweep).
+    extrapolate: f64,
     /// Per node: area that sees the scene, m^2 (0 for leaves buried under an object
     /// standing on their surface), the weight of the pull.
     visible: Vec<f32>,
@@ -212,6 +218,7 @@ impl<'a> Solver<'a> {
             total: vec![[0.0; 3]; n],
             from_clusters: vec![[0.0; 3]; roots],
             visible: Vec::new(),
+            extrapolate: 0.0,
             rays: 0,
         };
         s.visible = s.h.nodes.iter().map(|n| n.area).collect();
@@ -570,8 +577,13 @@ impl<'a> Solver<'a> {
                 }
                 let (rho, e) = (self.reflectance[material], self.exitance[material]);
                 let h = self.total[id as usize];
-                let new: [f64; 3] = std::array::from_fn(|c| e[c] + rho[c] * h[c]);
                 let old = self.b[id as usize];
+                let x = self.extrapolate;
+                // B >= E whatever the extrapolation: the irradiance is never negative.
+                let new: [f64; 3] = std::array::from_fn(|c| {
+                    let jacobi = e[c] + rho[c] * h[c];
+                    (jacobi + x * (jacobi - old[c])).max(e[c])
+                });
                 self.b[id as usize] = new;
                 let change: f64 = (0..3).map(|c| (new[c] - old[c]).powi(2)).sum();
                 let value: f64 = new.iter().map(|x| x * x).sum();
@@ -688,7 +700,10 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// Sweeps until the relative change falls below `tolerance`.
+    /// Sweeps until the relative change falls below `tolerance`. Once the change has shrunk
+    /// by the same ratio `q` twice running, the error is one mode decaying as `q^k`, and the
+    /// next sweep jumps to its limit (Aitken's extrapolation): each leaf moves `q / (1 - q)`
+    /// times its change further. Such a sweep does not count toward convergence.
     fn solve(
         &mut self,
         links: &[Link],
@@ -696,10 +711,25 @@ impl<'a> Solver<'a> {
         max_iterations: usize,
         history: &mut Vec<f64>,
     ) -> Result<usize, SolveError> {
+        let first = history.len();
         for k in 1..=max_iterations {
+            let recent = &history[first..];
+            self.extrapolate = match recent {
+                [.., a, b, c] if *a > 0.0 && *b > 0.0 => {
+                    let (q1, q2) = (b / a, c / b);
+                    if (q1 - q2).abs() < STEADY * q2 && q2 < 0.95 {
+                        q2 / (1.0 - q2)
+                    } else {
+                        0.0
+                    }
+                }
+                _ => 0.0,
+            };
+            let extrapolated = self.extrapolate > 0.0;
             let r = self.sweep(links);
+            self.extrapolate = 0.0;
             history.push(r);
-            if r < tolerance {
+            if r < tolerance && !extrapolated {
                 return Ok(k);
             }
         }
