@@ -28,7 +28,7 @@ use crate::form_factor::link::{self, Link, UNKNOWN};
 use crate::form_factor::lobe::{self, Lobe};
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, BURIED_FRACTION};
-use crate::mesh::hierarchy::{along, axis_weights, Hierarchy, Kind, NodeId, NO_NODE};
+use crate::mesh::hierarchy::{along, axis_weights, Hierarchy, NodeId, NO_NODE};
 use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
 use crate::visibility::Visibility;
@@ -150,6 +150,8 @@ struct Solver<'a> {
     total: Vec<[f64; 3]>,
     /// Per patch root: the part of `total` that came through clusters.
     from_clusters: Vec<[f64; 3]>,
+    /// Per node: centre and cluster slot ([`NO_NODE`] for patches), what the gather reads.
+    places: Vec<(Vec3, u32)>,
     /// Extrapolation factor of the next pull's leaves (0: a plain Jacobi sweep).
     extrapolate: f64,
     /// Per node: area that sees the scene, m^2 (0 for leaves buried under an object
@@ -218,6 +220,7 @@ impl<'a> Solver<'a> {
             total: vec![[0.0; 3]; n],
             from_clusters: vec![[0.0; 3]; roots],
             visible: Vec::new(),
+            places: Vec::new(),
             extrapolate: 0.0,
             rays: 0,
         };
@@ -325,6 +328,26 @@ impl<'a> Solver<'a> {
             .fold(0.0, f64::max)
     }
 
+    /// An upper bound of [`Solver::source_variation`] without kernels: with `F_k` the
+    /// kernels of the children at the centroid, `|sum_k F_k B_k - f B_S| <= F_c max_k |B_k -
+    /// B_S| + |F_c - f| B_S`, where `F_c = sum_k F_k` is the centroid's kernel, within half the
+    /// receiver's `spread` of the link's factor `f`.
+    fn variation_bound(&self, s: NodeId, factor: f64, spread: f64) -> f64 {
+        if self.h.node(s).is_leaf() {
+            return 0.0;
+        }
+        let whole = self.b[s as usize];
+        let differs = self
+            .h
+            .children(s)
+            .map(|k| {
+                let b = self.b[k as usize];
+                (0..3).map(|c| (b[c] - whole[c]).abs()).fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max);
+        (factor + 0.5 * spread) * differs + 0.5 * spread * max3(whole)
+    }
+
     /// Visibility from `scale` times the shadow rays of a link.
     fn estimate_visibility(&mut self, r: NodeId, s: NodeId, scale: usize) -> f32 {
         let mut rng = Rng::for_pair(self.settings.seed ^ scale as u64, r as u64, s as u64);
@@ -344,11 +367,6 @@ impl<'a> Solver<'a> {
     /// The six-axis bound of a cluster source's projected power toward the weights.
     fn cluster_bound(&self, s: NodeId, weights: &[f32; 6]) -> [f64; 3] {
         along(&self.power[self.h.node(s).children as usize], weights)
-    }
-
-    /// A cluster source's projected power toward direction `w`, W.
-    fn cluster_intensity(&self, s: NodeId, w: Vec3) -> [f64; 3] {
-        lobe::eval(&self.lobes[self.h.node(s).children as usize], w)
     }
 
     /// Decides one candidate: keeps it in `out`, drops it, or splits it onto `stack`.
@@ -391,7 +409,14 @@ impl<'a> Solver<'a> {
             }
             let bs = max3(self.b[s as usize]);
             let e_r = rho * bs * spread_r as f64;
-            let e_s = rho * area_r as f64 * self.source_variation(r, s, factor as f64);
+            // The source's variation costs four kernels; a bound from its children's
+            // radiosity alone settles most links without them.
+            let bound = self.variation_bound(s, factor as f64, spread_r as f64 / area_r as f64);
+            let e_s = if self.too_large(e_r.max(rho * area_r as f64 * bound), r) {
+                rho * area_r as f64 * self.source_variation(r, s, factor as f64)
+            } else {
+                0.0
+            };
             if self.too_large(e_r.max(e_s), r) {
                 let receiver_first = e_r >= e_s;
                 if self.split_either(r, s, receiver_first, stack) {
@@ -504,32 +529,36 @@ impl<'a> Solver<'a> {
     fn gather(&mut self, links: &[Link]) {
         self.gathered.iter_mut().for_each(|g| *g = [0.0; 3]);
         self.binned.iter_mut().for_each(|g| *g = Lobe::default());
+        // What the gather reads of each node, packed: the nodes themselves are six times
+        // larger, and the sweeps over tens of millions of links are bound by memory.
+        if self.places.len() != self.h.len() {
+            self.places = (self.h.nodes.iter())
+                .map(|n| {
+                    let slot = if n.is_patch() { NO_NODE } else { n.children };
+                    (n.centre, slot)
+                })
+                .collect();
+        }
         for l in links {
             let c = l.coupling() as f64;
             if c == 0.0 {
                 continue;
             }
-            let (rn, sn) = (self.h.node(l.receiver), self.h.node(l.source));
-            match (rn.kind, sn.kind) {
-                (Kind::Patch, Kind::Patch) => {
-                    let b = self.b[l.source as usize];
-                    add_scaled(&mut self.gathered[l.receiver as usize], c, b);
-                }
-                (Kind::Patch, Kind::Cluster) => {
-                    let u = (sn.centre - rn.centre).normalize_or_zero();
-                    let i = self.cluster_intensity(l.source, -u);
-                    add_scaled(&mut self.gathered[l.receiver as usize], c, i);
-                }
-                (Kind::Cluster, _) => {
-                    let u = (sn.centre - rn.centre).normalize_or_zero();
-                    let i = if sn.is_patch() {
-                        self.b[l.source as usize]
-                    } else {
-                        self.cluster_intensity(l.source, -u)
-                    };
-                    let e = i.map(|x| c * x);
-                    lobe::add_cosine(&mut self.binned[rn.children as usize], u, e);
-                }
+            let ((rc, r_slot), (sc, s_slot)) = (
+                self.places[l.receiver as usize],
+                self.places[l.source as usize],
+            );
+            let i = if s_slot == NO_NODE {
+                self.b[l.source as usize]
+            } else {
+                let u = (sc - rc).normalize_or_zero();
+                lobe::eval(&self.lobes[s_slot as usize], -u)
+            };
+            if r_slot == NO_NODE {
+                add_scaled(&mut self.gathered[l.receiver as usize], c, i);
+            } else {
+                let u = (sc - rc).normalize_or_zero();
+                lobe::add_cosine(&mut self.binned[r_slot as usize], u, i.map(|x| c * x));
             }
         }
     }
