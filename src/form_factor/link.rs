@@ -52,7 +52,8 @@ impl Link {
     }
 }
 
-/// The kernel between two patches: the factor averaged over the receiver and its spread.
+/// The kernel between two patches: the factor averaged over the receiver and its spread
+/// (which also samples the receiver's point nearest a smaller source within reach).
 #[derive(Clone, Copy, Debug)]
 pub struct PatchEstimate {
     /// `F(x -> S)` averaged over the receiver: the mean of the centroid's value and the
@@ -82,10 +83,46 @@ pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
         hi = hi.max(f);
         corners += f / rl as f64;
     }
+    // A source smaller than the receiver and within its reach may light a spot that neither
+    // the centroid nor the corners see (a block face standing in the middle of a floor
+    // patch): sample the receiver's point nearest to the source's front too.
+    let gap = rn.centre.distance(sn.centre) - rn.radius - sn.radius;
+    if gap < 0.0 && sn.radius < rn.radius {
+        let target = (sn.centre + sn.normal * 0.5 * sn.radius).as_dvec3();
+        let p = closest_point(&rc[..rl], rnorm, target);
+        let f = kernel::point_to_polygon(p + (centre - p) * 1e-2, rnorm, &sc[..sl], snorm);
+        lo = lo.min(f);
+        hi = hi.max(f);
+    }
     PatchEstimate {
         factor: 0.5 * (factor + corners),
         spread: hi - lo,
     }
+}
+
+/// The point of a convex planar polygon nearest to `p`.
+fn closest_point(corners: &[DVec3], normal: DVec3, p: DVec3) -> DVec3 {
+    let on_plane = p - normal * normal.dot(p - corners[0]);
+    let len = corners.len();
+    let inside = (0..len).all(|k| {
+        let (a, b) = (corners[k], corners[(k + 1) % len]);
+        normal.dot((b - a).cross(on_plane - a)) >= 0.0
+    });
+    if inside {
+        return on_plane;
+    }
+    (0..len)
+        .map(|k| {
+            let (a, b) = (corners[k], corners[(k + 1) % len]);
+            let t =
+                ((on_plane - a).dot(b - a) / (b - a).length_squared().max(1e-300)).clamp(0.0, 1.0);
+            a + (b - a) * t
+        })
+        .min_by(|x, y| {
+            x.distance_squared(on_plane)
+                .total_cmp(&y.distance_squared(on_plane))
+        })
+        .unwrap_or(corners[0])
 }
 
 /// Geometry of a link between a cluster and another node, from their centres.
@@ -250,6 +287,42 @@ const CLUSTER_DRAWS: usize = 4;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_small_face_standing_on_a_large_patch_shows_in_its_spread() {
+        // A 2 m floor quad and a 0.2 m face standing upright in its middle, facing +x: the
+        // floor's centroid lies in the face's plane and its corners are far, so they see
+        // next to nothing, but the floor just in front of the face sees much of it.
+        let (mut b, m) = crate::scene::unit_square_builder();
+        b.face(
+            "floor",
+            vec![
+                Vec3::new(-1.0, -1.0, -1.0),
+                Vec3::new(1.0, -1.0, -1.0),
+                Vec3::new(1.0, 1.0, -1.0),
+                Vec3::new(-1.0, 1.0, -1.0),
+            ],
+            m,
+        );
+        b.face(
+            "face",
+            vec![
+                Vec3::new(0.0, -0.1, -1.0),
+                Vec3::new(0.0, 0.1, -1.0),
+                Vec3::new(0.0, 0.1, -0.8),
+                Vec3::new(0.0, -0.1, -0.8),
+            ],
+            m,
+        );
+        let scene = b.build().unwrap();
+        let h = Hierarchy::new(&scene);
+        let (floor, face) = (1, 2);
+        assert!(h.node(face).normal.x > 0.99 && h.node(floor).normal.z > 0.99);
+        let e = patch_estimate(&h, floor, face);
+        assert!(e.factor < 2e-3, "{}", e.factor);
+        // Just in front of the face's base the kernel is about 0.3.
+        assert!(e.spread > 0.2, "{}", e.spread);
+    }
 
     #[test]
     fn patch_estimate_matches_the_kernel_and_spreads_vanish_far_away() {
