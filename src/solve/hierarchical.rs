@@ -871,6 +871,9 @@ pub fn solve(
             break;
         }
     }
+    // Sorted by receiver (as the solution keeps them), the final sweeps write the
+    // irradiance in order.
+    links.sort_unstable_by_key(|l| (l.receiver, l.source));
     iterations += s.solve(
         &links,
         solver.tolerance,
@@ -880,7 +883,6 @@ pub fn solve(
     progress.finish(Stage::Solve);
     let energy = s.energy(&links);
 
-    links.sort_unstable_by_key(|l| (l.receiver, l.source));
     let mut link_start = vec![0u32; s.h.len() + 1];
     for l in &links {
         link_start[l.receiver as usize + 1] += 1;
