@@ -8,6 +8,7 @@
 //! `err = |B - B_ref| / |B_ref|` (Euclidean norm over RGB); the overall figure is
 //! `rel_rms = sqrt(mean err^2)` over the non-emitting probes.
 
+use crate::mesh;
 use crate::reconstruct::LitMesh;
 use glam::DVec3;
 use std::collections::BTreeMap;
@@ -111,7 +112,7 @@ pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
             if normal.dot(n) <= matching.min_dot || (p - v[0]).dot(*normal).abs() > matching.tol {
                 continue;
             }
-            let (d, bary) = closest_on_triangle(p, v);
+            let (d, bary) = mesh::closest_on_triangle(p, v);
             if d > matching.tol * std::f64::consts::SQRT_2 || best.is_some_and(|b| b.0 <= d) {
                 continue;
             }
@@ -273,7 +274,7 @@ pub fn run_checks(mesh: &LitMesh, checks: &[Check]) -> Vec<CheckResult> {
                         if normal.dot(n) < NORMAL_DOT {
                             continue;
                         }
-                        let (d, bary) = closest_on_triangle(p, v);
+                        let (d, bary) = mesh::closest_on_triangle(p, v);
                         if d <= 0.02 && best.is_none_or(|b| d < b.0) {
                             best = Some((d, value(idx, bary)));
                         }
@@ -419,45 +420,6 @@ fn triangles(mesh: &LitMesh) -> Vec<([DVec3; 3], DVec3, [u32; 3], f64)> {
             (n.length() > 1e-14).then(|| (p, n.normalize(), *t, 0.5 * n.length()))
         })
         .collect()
-}
-
-/// Distance from `p` to triangle `t` and the barycentric coordinates of the closest point
-/// (Ericson, Real-Time Collision Detection, 5.1.5).
-fn closest_on_triangle(p: DVec3, t: &[DVec3; 3]) -> (f64, [f64; 3]) {
-    let (a, b, c) = (t[0], t[1], t[2]);
-    let (ab, ac, ap) = (b - a, c - a, p - a);
-    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
-    let bary = if d1 <= 0.0 && d2 <= 0.0 {
-        [1.0, 0.0, 0.0]
-    } else {
-        let bp = p - b;
-        let (d3, d4) = (ab.dot(bp), ac.dot(bp));
-        let cp = p - c;
-        let (d5, d6) = (ab.dot(cp), ac.dot(cp));
-        let vc = d1 * d4 - d3 * d2;
-        let vb = d5 * d2 - d1 * d6;
-        let va = d3 * d6 - d5 * d4;
-        if d3 >= 0.0 && d4 <= d3 {
-            [0.0, 1.0, 0.0]
-        } else if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-            let v = d1 / (d1 - d3);
-            [1.0 - v, v, 0.0]
-        } else if d6 >= 0.0 && d5 <= d6 {
-            [0.0, 0.0, 1.0]
-        } else if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-            let w = d2 / (d2 - d6);
-            [1.0 - w, 0.0, w]
-        } else if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-            let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-            [0.0, 1.0 - w, w]
-        } else {
-            let denom = 1.0 / (va + vb + vc);
-            let (v, w) = (vb * denom, vc * denom);
-            [1.0 - v - w, v, w]
-        }
-    };
-    let q = a * bary[0] + b * bary[1] + c * bary[2];
-    (p.distance(q), bary)
 }
 
 #[cfg(test)]

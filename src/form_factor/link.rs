@@ -86,10 +86,9 @@ pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
     // A source smaller than the receiver and within its reach may light a spot that neither
     // the centroid nor the corners see (a block face standing in the middle of a floor
     // patch): sample the receiver's point nearest to the source's front too.
-    let gap = rn.centre.distance(sn.centre) - rn.radius - sn.radius;
-    if gap < 0.0 && sn.radius < rn.radius {
+    if point_coupling(h, r, s).gap < 0.0 && sn.radius < rn.radius {
         let target = (sn.centre + sn.normal * 0.5 * sn.radius).as_dvec3();
-        let p = closest_point(&rc[..rl], rnorm, target);
+        let p = closest_point(&rc[..rl], target);
         let f = kernel::point_to_polygon(p + (centre - p) * 1e-2, rnorm, &sc[..sl], snorm);
         lo = lo.min(f);
         hi = hi.max(f);
@@ -100,29 +99,16 @@ pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
     }
 }
 
-/// The point of a convex planar polygon nearest to `p`.
-fn closest_point(corners: &[DVec3], normal: DVec3, p: DVec3) -> DVec3 {
-    let on_plane = p - normal * normal.dot(p - corners[0]);
-    let len = corners.len();
-    let inside = (0..len).all(|k| {
-        let (a, b) = (corners[k], corners[(k + 1) % len]);
-        normal.dot((b - a).cross(on_plane - a)) >= 0.0
-    });
-    if inside {
-        return on_plane;
-    }
-    (0..len)
+/// The point of a convex polygon nearest to `p`: the nearest over its fan of triangles.
+fn closest_point(corners: &[DVec3], p: DVec3) -> DVec3 {
+    (1..corners.len() - 1)
         .map(|k| {
-            let (a, b) = (corners[k], corners[(k + 1) % len]);
-            let t =
-                ((on_plane - a).dot(b - a) / (b - a).length_squared().max(1e-300)).clamp(0.0, 1.0);
-            a + (b - a) * t
+            let t = [corners[0], corners[k], corners[k + 1]];
+            let (d, b) = crate::mesh::closest_on_triangle(p, &t);
+            (d, t[0] * b[0] + t[1] * b[1] + t[2] * b[2])
         })
-        .min_by(|x, y| {
-            x.distance_squared(on_plane)
-                .total_cmp(&y.distance_squared(on_plane))
-        })
-        .unwrap_or(corners[0])
+        .min_by(|x, y| x.0.total_cmp(&y.0))
+        .map_or(corners[0], |(_, q)| q)
 }
 
 /// Geometry of a link between a cluster and another node, from their centres.

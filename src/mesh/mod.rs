@@ -284,12 +284,11 @@ pub fn conforming(scene: &Scene, cells: &[Cell]) -> (Mesh, Vec<u32>) {
             );
         }
         let before = builder.elements.len();
+        let c: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
         if ring.len() == cell.len {
-            let c: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
             builder.element(cell.polygon, polygon, &c);
         } else {
-            let c64: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
-            let centre = polygon_centroid(&c64);
+            let centre = polygon_centroid(&c);
             for k in 0..ring.len() {
                 let (a, b) = (ring[k].as_dvec3(), ring[(k + 1) % ring.len()].as_dvec3());
                 builder.element(cell.polygon, polygon, &[a, b, centre]);
@@ -431,6 +430,45 @@ pub fn polygon_centroid(corners: &[DVec3]) -> DVec3 {
     } else {
         corners.iter().sum::<DVec3>() / corners.len() as f64
     }
+}
+
+/// Distance from `p` to triangle `t` and the barycentric coordinates of the closest point
+/// (Ericson, Real-Time Collision Detection, 5.1.5).
+pub fn closest_on_triangle(p: DVec3, t: &[DVec3; 3]) -> (f64, [f64; 3]) {
+    let (a, b, c) = (t[0], t[1], t[2]);
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    let bary = if d1 <= 0.0 && d2 <= 0.0 {
+        [1.0, 0.0, 0.0]
+    } else {
+        let bp = p - b;
+        let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+        let cp = p - c;
+        let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+        let vc = d1 * d4 - d3 * d2;
+        let vb = d5 * d2 - d1 * d6;
+        let va = d3 * d6 - d5 * d4;
+        if d3 >= 0.0 && d4 <= d3 {
+            [0.0, 1.0, 0.0]
+        } else if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+            let v = d1 / (d1 - d3);
+            [1.0 - v, v, 0.0]
+        } else if d6 >= 0.0 && d5 <= d6 {
+            [0.0, 0.0, 1.0]
+        } else if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+            let w = d2 / (d2 - d6);
+            [1.0 - w, 0.0, w]
+        } else if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+            let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+            [0.0, 1.0 - w, w]
+        } else {
+            let denom = 1.0 / (va + vb + vc);
+            let (v, w) = (vb * denom, vc * denom);
+            [1.0 - v - w, v, w]
+        }
+    };
+    let q = a * bary[0] + b * bary[1] + c * bary[2];
+    (p.distance(q), bary)
 }
 
 #[cfg(test)]

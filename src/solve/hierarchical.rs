@@ -152,8 +152,6 @@ struct Solver<'a> {
     from_clusters: Vec<[f64; 3]>,
     /// Per node: centre and cluster slot ([`NO_NODE`] for patches), what the gather reads.
     places: Vec<(Vec3, u32)>,
-    /// Extrapolation factor of the next pull's leaves (0: a plain Jacobi sweep).
-    extrapolate: f64,
     /// Per node: area that sees the scene, m^2 (0 for leaves buried under an object
     /// standing on their surface), the weight of the pull.
     visible: Vec<f32>,
@@ -221,7 +219,6 @@ impl<'a> Solver<'a> {
             from_clusters: vec![[0.0; 3]; roots],
             visible: Vec::new(),
             places: Vec::new(),
-            extrapolate: 0.0,
             rays: 0,
         };
         s.visible = s.h.nodes.iter().map(|n| n.area).collect();
@@ -592,22 +589,22 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// Pull: leaves take `B = E + rho H` (unless `leaves` is false), inner patches the
+    /// Pull: leaves take `B = E + rho H`, moved `x` times their change further when `leaves`
+    /// is `Some(x)` (left as they are when `None`), inner patches the
     /// average of their children over the visible area, clusters the sum of their
     /// children's six-axis power. Returns the area-weighted squared
     /// change and squared value of the leaves' radiosity.
-    fn pull(&mut self, id: NodeId, leaves: bool) -> (f64, f64) {
+    fn pull(&mut self, id: NodeId, leaves: Option<f64>) -> (f64, f64) {
         let n = self.h.node(id);
         if n.is_patch() {
             let (area, first, material) = (n.area as f64, n.children, n.material as usize);
             if first == NO_NODE {
-                if !leaves {
+                let Some(x) = leaves else {
                     return (0.0, 0.0);
-                }
+                };
                 let (rho, e) = (self.reflectance[material], self.exitance[material]);
                 let h = self.total[id as usize];
                 let old = self.b[id as usize];
-                let x = self.extrapolate;
                 // B >= E whatever the extrapolation: the irradiance is never negative.
                 let new: [f64; 3] = std::array::from_fn(|c| {
                     let jacobi = e[c] + rho[c] * h[c];
@@ -716,12 +713,13 @@ impl<'a> Solver<'a> {
         visible
     }
 
-    /// One Jacobi sweep; returns the relative change of the leaves' radiosity.
-    fn sweep(&mut self, links: &[Link]) -> f64 {
+    /// One Jacobi sweep, its leaves moved `extrapolate` times their change further; returns
+    /// the relative change of the leaves' radiosity.
+    fn sweep(&mut self, links: &[Link], extrapolate: f64) -> f64 {
         self.gather(links);
         let top = self.h.top;
         self.push(top, [0.0; 3], Lobe::default());
-        let (change, value) = self.pull(top, true);
+        let (change, value) = self.pull(top, Some(extrapolate));
         if value > 0.0 {
             (change / value).sqrt()
         } else {
@@ -743,7 +741,7 @@ impl<'a> Solver<'a> {
         let first = history.len();
         for k in 1..=max_iterations {
             let recent = &history[first..];
-            self.extrapolate = match recent {
+            let extrapolate = match recent {
                 [.., a, b, c] if *a > 0.0 && *b > 0.0 => {
                     let (q1, q2) = (b / a, c / b);
                     if (q1 - q2).abs() < STEADY * q2 && q2 < 0.95 {
@@ -754,11 +752,9 @@ impl<'a> Solver<'a> {
                 }
                 _ => 0.0,
             };
-            let extrapolated = self.extrapolate > 0.0;
-            let r = self.sweep(links);
-            self.extrapolate = 0.0;
+            let r = self.sweep(links, extrapolate);
             history.push(r);
-            if r < tolerance && !extrapolated {
+            if r < tolerance && extrapolate == 0.0 {
                 return Ok(k);
             }
         }
@@ -796,7 +792,7 @@ impl<'a> Solver<'a> {
             self.from_clusters.clone(),
         );
         self.b.iter_mut().for_each(|x| *x = [1.0; 3]);
-        self.pull(self.h.top, false);
+        self.pull(self.h.top, None);
         self.gather(links);
         let top = self.h.top;
         self.push(top, [0.0; 3], Lobe::default());
@@ -845,7 +841,7 @@ pub fn solve(
     // B = E to begin with: the first links are made for direct light.
     let top = s.h.top;
     s.push(top, [0.0; 3], Lobe::default());
-    s.pull(top, true);
+    s.pull(top, Some(0.0));
     let t = Instant::now();
     let (mut links, _) = s.refine(Vec::new());
     s.mark_buried(&links);
