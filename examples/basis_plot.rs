@@ -1,5 +1,5 @@
 //! Error against unknowns and against time for the three bases (constant, bilinear,
-//! quadratic): on the Cornell box (relative RMS over the path-traced reference's 379
+//! quadratic) and for bilinear elements refined adaptively: on the Cornell box (relative RMS over the path-traced reference's 379
 //! probes) and on the ceiling light over a floor (relative RMS of the floor's field against
 //! Lambert's exact `B = pi Le F(x -> light)`). Prints a Markdown table and writes an SVG
 //! with both plots, log-log.
@@ -20,10 +20,18 @@ use radiosity::{io, reconstruct, scene, solve};
 use std::path::Path;
 use std::time::Instant;
 
+/// A series: its name, then (basis, adaptive passes) with the element count on the
+/// Cornell box, and with the element size on the ceiling light.
+type Series = (
+    &'static str,
+    Vec<((Basis, usize), usize)>,
+    Vec<((Basis, usize), f64)>,
+);
+
 /// One solved configuration.
 struct Point {
     case: &'static str,
-    basis: Basis,
+    series: &'static str,
     unknowns: usize,
     seconds: f64,
     error: f64,
@@ -65,15 +73,52 @@ fn main() -> anyhow::Result<()> {
     ];
     let exact = |x: DVec3| std::f64::consts::PI * point_to_polygon(x, DVec3::Z, &light, -DVec3::Z);
 
-    let bases = [Basis::Constant, Basis::Bilinear, Basis::Quadratic];
+    // Uniform meshes of each basis; adaptive bilinear runs from a coarse mesh, one run per
+    // number of passes.
+    let uniform = |basis: Basis| (basis, 0);
+    let configurations: [Series; 4] = [
+        (
+            "constant",
+            [250, 500, 1000, 2000]
+                .map(|n| (uniform(Basis::Constant), n))
+                .to_vec(),
+            [0.5, 0.25, 0.125, 0.0625]
+                .map(|h| (uniform(Basis::Constant), h))
+                .to_vec(),
+        ),
+        (
+            "bilinear",
+            [250, 500, 1000, 2000]
+                .map(|n| (uniform(Basis::Bilinear), n))
+                .to_vec(),
+            [0.5, 0.25, 0.125, 0.0625]
+                .map(|h| (uniform(Basis::Bilinear), h))
+                .to_vec(),
+        ),
+        (
+            "quadratic",
+            [250, 500, 1000, 2000]
+                .map(|n| (uniform(Basis::Quadratic), n))
+                .to_vec(),
+            [0.5, 0.25, 0.125, 0.0625]
+                .map(|h| (uniform(Basis::Quadratic), h))
+                .to_vec(),
+        ),
+        (
+            "bilinear adaptive",
+            [0, 1, 2].map(|k| ((Basis::Bilinear, k), 1000)).to_vec(),
+            [0, 1, 2, 3].map(|k| ((Basis::Bilinear, k), 0.25)).to_vec(),
+        ),
+    ];
     let mut points = Vec::new();
     let cornell = scene::cornell_box();
-    for basis in bases {
+    for (series, on_cornell, on_lambert) in configurations {
         // Constant elements are shown as the default preset shows them (final gather).
-        for elements in [250, 500, 1000, 2000] {
+        for ((basis, passes), elements) in on_cornell {
             let mut s = Settings {
                 resolution: Resolution::ElementCount(elements),
                 basis,
+                adaptive_passes: passes,
                 ..Settings::default()
             };
             s.solver.method = solve::Method::GaussSeidel;
@@ -81,16 +126,17 @@ fn main() -> anyhow::Result<()> {
             let score = evaluate::score(&out.lit, &probes, Matching::default());
             points.push(Point {
                 case: "cornell",
-                basis,
+                series,
                 unknowns: unknowns(&out),
                 seconds,
                 error: score.overall.rel_rms,
             });
         }
-        for size in [0.5, 0.25, 0.125, 0.0625] {
+        for ((basis, passes), size) in on_lambert {
             let mut s = Settings {
                 resolution: Resolution::ElementSize(size),
                 basis,
+                adaptive_passes: passes,
                 ..Settings::default()
             };
             s.solver.method = solve::Method::GaussSeidel;
@@ -98,7 +144,7 @@ fn main() -> anyhow::Result<()> {
             let (out, seconds) = solve_timed(&lambert, &s)?;
             points.push(Point {
                 case: "ceiling light",
-                basis,
+                series,
                 unknowns: unknowns(&out),
                 seconds,
                 error: evaluate::field_error(&out, floor, exact),
@@ -106,11 +152,11 @@ fn main() -> anyhow::Result<()> {
         }
     }
 
-    println!("| case | basis | unknowns | time | error |\n| --- | --- | --- | --- | --- |");
+    println!("| case | elements | unknowns | time | error |\n| --- | --- | --- | --- | --- |");
     for p in &points {
         println!(
             "| {} | {} | {} | {:.3} s | {:.3e} |",
-            p.case, p.basis, p.unknowns, p.seconds, p.error
+            p.case, p.series, p.unknowns, p.seconds, p.error
         );
     }
     plot(&points, &out_path)?;
@@ -123,8 +169,8 @@ fn plot(points: &[Point], path: &str) -> anyhow::Result<()> {
     let root = SVGBackend::new(path, (1200, 900)).into_drawing_area();
     root.fill(&WHITE)?;
     let panels = root.split_evenly((2, 2));
-    let colours = [RED, BLUE, GREEN];
-    let bases = [Basis::Constant, Basis::Bilinear, Basis::Quadratic];
+    let colours = [RED, BLUE, GREEN, MAGENTA];
+    let series = ["constant", "bilinear", "quadratic", "bilinear adaptive"];
     for (k, panel) in panels.iter().enumerate() {
         let case = if k < 2 { "cornell" } else { "ceiling light" };
         let by_time = k % 2 == 1;
@@ -164,17 +210,17 @@ fn plot(points: &[Point], path: &str) -> anyhow::Result<()> {
             .x_desc(if by_time { "seconds" } else { "unknowns" })
             .y_desc("relative RMS error")
             .draw()?;
-        for (basis, colour) in bases.iter().zip(colours) {
-            let series: Vec<(f64, f64)> = chosen
+        for (name, colour) in series.iter().zip(colours) {
+            let line: Vec<(f64, f64)> = chosen
                 .iter()
-                .filter(|p| p.basis == *basis)
+                .filter(|p| p.series == *name)
                 .map(|p| (x_of(p), p.error.max(1e-9)))
                 .collect();
             chart
-                .draw_series(LineSeries::new(series.clone(), colour.stroke_width(2)))?
-                .label(basis.to_string())
+                .draw_series(LineSeries::new(line.clone(), colour.stroke_width(2)))?
+                .label(name.to_string())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
-            chart.draw_series(series.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
+            chart.draw_series(line.iter().map(|&p| Circle::new(p, 4, colour.filled())))?;
         }
         chart
             .configure_series_labels()

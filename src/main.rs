@@ -104,7 +104,8 @@ struct Common {
     /// Target element edge length in metres [default: from the preset]
     #[arg(long)]
     element_size: Option<f64>,
-    /// Solver: jacobi, gauss-seidel, progressive, direct [default: gauss-seidel]
+    /// Solver: auto (Gauss-Seidel up to 128 input polygons, hierarchical above), hierarchical,
+    /// jacobi, gauss-seidel, progressive, direct [default: auto]
     #[arg(long)]
     solver: Option<solve::Method>,
     /// Relative residual at which the solver stops [default: 1e-6]
@@ -137,6 +138,10 @@ struct Common {
     /// or quadratic (plus edge midpoints and quad centres); dense solvers only [default: constant]
     #[arg(long)]
     basis: Option<Basis>,
+    /// Adaptive refinement passes (bilinear basis): after each solve, split the elements
+    /// that hold 80 % of the estimated error and solve again; at most 8 [default: 0]
+    #[arg(long)]
+    adapt: Option<usize>,
     /// Ray-casting backend: auto, embree, bvh [default: auto]
     #[arg(long)]
     backend: Option<Backend>,
@@ -174,6 +179,7 @@ impl Common {
             reconstruct: self.reconstruct,
             display_subdivision: self.display_subdivision,
             basis: self.basis,
+            adapt: self.adapt,
             backend: self.backend,
             memory_limit: self.memory_limit,
             seed: self.seed,

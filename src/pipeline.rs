@@ -72,6 +72,10 @@ pub struct Settings {
     /// is not used.
     #[serde(default)]
     pub basis: Basis,
+    /// Adaptive refinement passes (bilinear basis): after each solve the elements that
+    /// hold most of the estimated error are split and the scene is solved again. Default 0.
+    #[serde(default)]
+    pub adaptive_passes: usize,
     /// Memory limit in bytes; `None`: 80 % of the memory available at start.
     pub memory_limit: Option<u64>,
 }
@@ -106,6 +110,7 @@ impl Settings {
                 shadow_rays: rays,
             },
             basis: Basis::Constant,
+            adaptive_passes: 0,
             memory_limit: None,
         }
     }
@@ -143,6 +148,8 @@ pub struct Overrides {
     pub display_subdivision: Option<usize>,
     /// How radiosity varies inside an element.
     pub basis: Option<Basis>,
+    /// Adaptive refinement passes (bilinear basis).
+    pub adapt: Option<usize>,
     /// Ray-casting backend.
     pub backend: Option<Backend>,
     /// Memory limit, bytes (in a file also as text: "4GiB", "500MiB").
@@ -172,6 +179,7 @@ impl Overrides {
             reconstruct,
             display_subdivision,
             basis,
+            adapt,
             backend,
             memory_limit,
             seed
@@ -201,6 +209,11 @@ impl Overrides {
             if value == Some(0) {
                 return Err(format!("{name} must be at least 1"));
             }
+        }
+        if let Some(n) = self.adapt.filter(|&n| n > MAX_ADAPTIVE_PASSES) {
+            return Err(format!(
+                "adapt must be at most {MAX_ADAPTIVE_PASSES} passes, not {n}"
+            ));
         }
         Ok(())
     }
@@ -245,6 +258,9 @@ impl Overrides {
         }
         if let Some(b) = self.basis {
             s.basis = b;
+        }
+        if let Some(n) = self.adapt {
+            s.adaptive_passes = n;
         }
         if let Some(b) = self.backend {
             s.visibility = b;
@@ -293,6 +309,25 @@ pub struct StageTimes {
     pub reconstruct: f64,
 }
 
+/// One solve of an adaptive run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct AdaptivePass {
+    /// Elements.
+    pub elements: usize,
+    /// Nodes (the unknowns), hanging nodes included.
+    pub nodes: usize,
+    /// Nodes hanging on an unsplit neighbour's edge, constrained to it.
+    pub hanging: usize,
+    /// Estimated relative RMS error, what refinement follows
+    /// ([`crate::mesh::basis::ErrorEstimate::relative_rms`]).
+    pub estimate: f64,
+    /// Node coupling and solve, s.
+    pub seconds: f64,
+}
+
+/// Most adaptive refinement passes a run accepts: each may multiply the element count.
+pub const MAX_ADAPTIVE_PASSES: usize = 8;
+
 /// What a run did, stage by stage.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Report {
@@ -320,6 +355,8 @@ pub struct Report {
     pub peak_memory_bytes: u64,
     /// Higher-order bases: how far the solution departs from its next lower order.
     pub error_estimate: Option<crate::mesh::basis::ErrorEstimate>,
+    /// Adaptive refinement: each solve, first to last (empty without adaptive passes).
+    pub adaptive: Vec<AdaptivePass>,
     /// Time per stage, s.
     pub seconds: StageTimes,
 }
@@ -395,6 +432,18 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
         },
         ..settings.clone()
     };
+    if settings.adaptive_passes > MAX_ADAPTIVE_PASSES {
+        return Err(Error::Settings(format!(
+            "at most {MAX_ADAPTIVE_PASSES} adaptive passes, not {}",
+            settings.adaptive_passes
+        )));
+    }
+    if settings.adaptive_passes > 0 && settings.basis != Basis::Bilinear {
+        return Err(Error::Settings(format!(
+            "adaptive refinement needs the bilinear basis (--basis bilinear), not {}",
+            settings.basis
+        )));
+    }
     if method == Method::Hierarchical {
         if settings.basis != Basis::Constant {
             return Err(Error::Settings(format!(
@@ -508,6 +557,7 @@ fn run_hierarchical(
         estimated_bytes,
         peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
         error_estimate: None,
+        adaptive: Vec::new(),
         seconds,
     };
     Ok(Output {
@@ -612,6 +662,7 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
         estimated_bytes,
         peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
         error_estimate: None,
+        adaptive: Vec::new(),
         seconds,
     };
     Ok(Output {
@@ -626,87 +677,124 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
 }
 
 /// The dense method with a higher-order basis: collocation at the nodes, the node coupling
-/// as the matrix, the same solvers, and the nodal values as the lit mesh's vertices.
+/// as the matrix, the same solvers, and the nodal values as the lit mesh's vertices. With
+/// adaptive passes, the elements holding most of the estimated error are split after each
+/// solve (their new edge midpoints constrained to the unsplit neighbours' edges) and the
+/// scene is solved again on the refined mesh.
 fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
     let mut seconds = StageTimes::default();
-
-    // Mesh, nodes and the sub-cells that integrate the basis.
+    let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
     let t = Instant::now();
-    let (mesh, mut mesh_report) = mesh::mesh(scene, settings.resolution)?;
-    let nodal = NodalMesh::new(&mesh, settings.basis);
-    let m = settings.basis.subcells();
-    let cells = SubCells::new(&mesh, settings.basis, m);
-    let node_areas = cells.node_areas(&nodal);
-    mesh_report.nodes = nodal.len();
+    let (mut mesh, _) = mesh::mesh(scene, settings.resolution)?;
     seconds.mesh = t.elapsed().as_secs_f64();
 
-    // Refuse before allocating what would not fit: the matrix is nodes x nodes.
-    let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
-    let estimated_bytes = check_memory(nodal.len(), settings.solver.method, limit)?;
-
-    // Visibility.
     let t = Instant::now();
     let visibility = Visibility::new(&scene_triangles(scene), settings.visibility)?;
     let blockers = Blockers::new(scene);
     seconds.visibility = t.elapsed().as_secs_f64();
     tracing::info!("visibility backend: {}", visibility.name());
 
-    // Node coupling: the element's shadow rays are shared among its sub-cells.
-    let geometry = ElementGeometry::of_mesh(&cells.mesh);
-    let edges = PolygonEdges::new(scene, &cells.mesh);
-    let context = TransferContext {
-        visibility: &visibility,
-        blockers: &blockers,
-        shadow_rays: settings.form_factors.shadow_rays.div_ceil(m * m),
-        offset: 1e-5 * scene.diagonal() as f64,
-        edges: &edges,
-    };
-    let (coupling, ff_report) = form_factor::nodal::compute(
-        &mesh,
-        &nodal,
-        &cells,
-        &geometry,
-        &context,
-        settings.form_factors.seed,
-        progress,
-    );
-    seconds.form_factors = ff_report.seconds;
+    let mut adaptive = Vec::new();
+    loop {
+        // Nodes and the sub-cells that integrate the basis.
+        let t = Instant::now();
+        let nodal = NodalMesh::new(&mesh, settings.basis);
+        let m = settings.basis.subcells();
+        let cells = SubCells::new(&mesh, settings.basis, m);
+        let node_areas = cells.node_areas(&nodal);
+        let mesh_report = MeshReport {
+            elements: mesh.elements.len(),
+            nodes: nodal.len(),
+            element_size: mesh.element_size,
+        };
+        seconds.mesh += t.elapsed().as_secs_f64();
 
-    // Solve on the nodes.
-    let system = System::nodal(&coupling, &nodal, &node_areas, scene);
-    let solution = solve::solve(&system, &settings.solver, progress)?;
-    seconds.solve = solution.report.seconds;
+        // Refuse before allocating what would not fit: the matrix is nodes x nodes.
+        let estimated_bytes = check_memory(nodal.len(), settings.solver.method, limit)?;
 
-    // Reconstruct: the nodes are the vertices.
-    let (lit, reconstruct_report) =
-        reconstruct::nodal::nodal(&mesh, &nodal, &solution.radiosity, Instant::now());
-    let error_estimate = nodal.error_estimate(&mesh, &solution.radiosity);
-    seconds.reconstruct = reconstruct_report.seconds;
+        // Node coupling: the element's shadow rays are shared among its sub-cells.
+        let geometry = ElementGeometry::of_mesh(&cells.mesh);
+        let edges = PolygonEdges::new(scene, &cells.mesh);
+        let context = TransferContext {
+            visibility: &visibility,
+            blockers: &blockers,
+            shadow_rays: settings.form_factors.shadow_rays.div_ceil(m * m),
+            offset: 1e-5 * scene.diagonal() as f64,
+            edges: &edges,
+        };
+        let (coupling, ff_report) = form_factor::nodal::compute(
+            &mesh,
+            &nodal,
+            &cells,
+            &geometry,
+            &context,
+            settings.form_factors.seed,
+            progress,
+        );
+        seconds.form_factors += ff_report.seconds;
 
-    let report = Report {
-        scene: scene.name.clone(),
-        polygons: scene.polygons.len(),
-        input: scene.report.clone(),
-        mesh: mesh_report,
-        visibility_backend: visibility.name().to_string(),
-        form_factors: ff_report,
-        hierarchy: None,
-        solve: solution.report.clone(),
-        reconstruct: reconstruct_report,
-        estimated_bytes,
-        peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
-        error_estimate,
-        seconds,
-    };
-    Ok(Output {
-        mesh,
-        form_factors: Some(coupling),
-        hierarchy: None,
-        nodes: Some(nodal),
-        solution,
-        lit,
-        report,
-    })
+        // Solve on the nodes; hanging nodes take exactly the value their edge shows.
+        let system = System::nodal(&coupling, &nodal, &node_areas, scene);
+        let mut solution = solve::solve(&system, &settings.solver, progress)?;
+        nodal.apply_constraints(&mut solution.radiosity);
+        seconds.solve += solution.report.seconds;
+        let error_estimate = nodal.error_estimate(&mesh, &solution.radiosity);
+        let mut marked = Vec::new();
+        if let (Some(e), true) = (&error_estimate, settings.adaptive_passes > 0) {
+            adaptive.push(AdaptivePass {
+                elements: mesh.elements.len(),
+                nodes: nodal.len(),
+                hanging: nodal.constraints.len(),
+                estimate: e.relative_rms,
+                seconds: ff_report.seconds + solution.report.seconds,
+            });
+            if adaptive.len() <= settings.adaptive_passes {
+                marked = mesh::basis::marked(&mesh, &nodal, &solution.radiosity, &e.elements);
+            }
+        }
+        if marked.contains(&true) {
+            tracing::info!(
+                pass = adaptive.len(),
+                nodes = nodal.len(),
+                split = marked.iter().filter(|&&m| m).count(),
+                "adaptive refinement"
+            );
+            let t = Instant::now();
+            mesh = mesh::refine(scene, &mesh, &marked);
+            seconds.mesh += t.elapsed().as_secs_f64();
+            continue;
+        }
+
+        // Reconstruct: the nodes are the vertices.
+        let (lit, reconstruct_report) =
+            reconstruct::nodal::nodal(&mesh, &nodal, &solution.radiosity, Instant::now());
+        seconds.reconstruct = reconstruct_report.seconds;
+        let report = Report {
+            scene: scene.name.clone(),
+            polygons: scene.polygons.len(),
+            input: scene.report.clone(),
+            mesh: mesh_report,
+            visibility_backend: visibility.name().to_string(),
+            form_factors: ff_report,
+            hierarchy: None,
+            solve: solution.report.clone(),
+            reconstruct: reconstruct_report,
+            estimated_bytes,
+            peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
+            error_estimate,
+            adaptive,
+            seconds,
+        };
+        return Ok(Output {
+            mesh,
+            form_factors: Some(coupling),
+            hierarchy: None,
+            nodes: Some(nodal),
+            solution,
+            lit,
+            report,
+        });
+    }
 }
 
 /// A camera for scenes that bring none: it looks at the centre of the bounding box from the
@@ -799,7 +887,21 @@ impl Report {
                 e.max
             )
         });
-        summary + &links + &estimate
+        let adaptive = if self.adaptive.is_empty() {
+            String::new()
+        } else {
+            let steps = |f: &dyn Fn(&AdaptivePass) -> String| {
+                self.adaptive.iter().map(f).collect::<Vec<_>>().join(" -> ")
+            };
+            format!(
+                "\x20 adaptive      {} passes: nodes {}, estimate {} ({} hanging at the end)\n",
+                self.adaptive.len() - 1,
+                steps(&|p| p.nodes.to_string()),
+                steps(&|p| format!("{:.1} %", 100.0 * p.estimate)),
+                self.adaptive.last().map_or(0, |p| p.hanging),
+            )
+        };
+        summary + &links + &estimate + &adaptive
     }
 }
 

@@ -226,6 +226,78 @@ fn bilinear_matches_the_reference_probes_on_the_cornell_box() {
 }
 
 #[test]
+fn adaptive_refinement_beats_a_finer_uniform_mesh_on_the_cornell_box() {
+    // The estimate finds the contact shadows and the light's penumbrae: one pass from 1000
+    // elements splits the elements holding 80 % of it. Measured: 971 nodes 3.78 %, after
+    // one pass 1475 nodes 2.77 % (the estimate 2.85 % -> 2.13 %); uniform at 2000
+    // elements, 1893 nodes, 3.29 %.
+    let scene = cornell_box();
+    let probes = evaluate::load_probes(&data("cornell_box/probes.json")).unwrap();
+    let solve = |elements: usize, passes: usize| {
+        let mut s = Settings::preset(Quality::Default);
+        s.resolution = Resolution::ElementCount(elements);
+        s.basis = Basis::Bilinear;
+        s.adaptive_passes = passes;
+        let out = run(&scene, &s);
+        let score = evaluate::score(&out.lit, &probes, Matching::default());
+        assert_eq!(score.unmatched, 0);
+        (out, score.overall.rel_rms)
+    };
+    let (adaptive, adaptive_error) = solve(1000, 1);
+    let (uniform, uniform_error) = solve(2000, 0);
+    let passes = &adaptive.report.adaptive;
+    assert_eq!(passes.len(), 2);
+    assert!(passes[1].hanging > 0, "{passes:?}");
+    assert!(passes[1].estimate < 0.85 * passes[0].estimate, "{passes:?}");
+    let (nodes, uniform_nodes) = (passes[1].nodes, uniform.nodes.as_ref().unwrap().len());
+    assert!(nodes < uniform_nodes, "{nodes} vs {uniform_nodes}");
+    assert!(
+        adaptive_error < 0.9 * uniform_error,
+        "{adaptive_error} ({nodes} nodes) vs {uniform_error} ({uniform_nodes})"
+    );
+    // Hanging nodes are constrained, not lost: the power still balances.
+    let e = &adaptive.solution.report.energy;
+    for c in 0..3 {
+        assert!(e.relative_imbalance[c].abs() < 1e-2, "{e:?}");
+    }
+}
+
+#[test]
+fn each_adaptive_pass_lowers_the_error_of_lamberts_field() {
+    let scene = case_scene("case5a_ceiling_light");
+    let light = [
+        DVec3::new(-0.5, -0.5, 2.0),
+        DVec3::new(-0.5, 0.5, 2.0),
+        DVec3::new(0.5, 0.5, 2.0),
+        DVec3::new(0.5, -0.5, 2.0),
+    ];
+    let floor = scene
+        .materials
+        .iter()
+        .position(|m| m.name == "floor")
+        .unwrap() as u32;
+    let error = |passes: usize| {
+        let mut s = settings(Basis::Bilinear, 0.25);
+        s.adaptive_passes = passes;
+        let out = run(&scene, &s);
+        let e = evaluate::field_error(&out, floor, |x| {
+            std::f64::consts::PI * point_to_polygon(x, DVec3::Z, &light, -DVec3::Z)
+        });
+        (e, out.nodes.as_ref().unwrap().len())
+    };
+    // Each pass splits where the field varies most, under the light's edge, and the
+    // error against Lambert's values falls. Measured: 314 nodes 0.530 %, 850 nodes
+    // 0.380 %, 2197 nodes 0.162 %. On so smooth a field uniform refinement does better per
+    // node (1170 nodes 0.133 %): the estimate follows the variation, which a bilinear
+    // element represents well.
+    let (e0, n0) = error(0);
+    let (e1, n1) = error(1);
+    let (e2, n2) = error(2);
+    assert!(n0 < n1 && n1 < n2, "{n0} {n1} {n2}");
+    assert!(e1 < 0.8 * e0 && e2 < 0.6 * e1, "{e0} {e1} {e2}");
+}
+
+#[test]
 fn basis_is_a_setting_of_files_and_flags() {
     let file: Overrides = toml::from_str("basis = \"quadratic\"").unwrap();
     assert_eq!(file.settings().basis, Basis::Quadratic);
@@ -235,6 +307,10 @@ fn basis_is_a_setting_of_files_and_flags() {
     };
     assert_eq!(file.then(&flags).settings().basis, Basis::Bilinear);
     assert_eq!(Overrides::default().settings().basis, Basis::Constant);
+    let adaptive: Overrides = toml::from_str("basis = \"bilinear\"\nadapt = 2").unwrap();
+    assert_eq!(adaptive.settings().adaptive_passes, 2);
+    let too_many: Overrides = toml::from_str("adapt = 9").unwrap();
+    assert!(too_many.validate().unwrap_err().contains("at most 8"));
     assert!("cubic".parse::<Basis>().is_err());
     // The hierarchical solver keeps constant elements and says so.
     let mut s = settings(Basis::Bilinear, 0.2);
@@ -243,4 +319,11 @@ fn basis_is_a_setting_of_files_and_flags() {
         .err()
         .unwrap();
     assert!(err.to_string().contains("dense solver"), "{err}");
+    // Adaptive refinement needs the bilinear basis, and says so rather than ignore it.
+    let mut s = settings(Basis::Constant, 0.2);
+    s.adaptive_passes = 1;
+    let err = pipeline::run(&cornell_box(), &s, &Progress::none())
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("bilinear"), "{err}");
 }

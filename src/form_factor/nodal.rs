@@ -14,6 +14,10 @@
 //! spread onto the nodes by the shape functions; since they sum to one, the rows sum to
 //! one in a closed unoccluded scene.
 //!
+//! A bilinear node that hangs on an unsplit neighbour's edge (after local refinement) is
+//! not an unknown of its own: its value is the combination of free nodes the neighbour's
+//! edge shows there ([`NodalMesh::constraints`]), so its column is folded into theirs.
+//!
 //! Buried nodes (under an object standing on their surface: they see less than
 //! [`BURIED_FRACTION`] of their unoccluded factor) take the row of the nearest visible
 //! points of their elements (the contact shadow along the object), as buried constant
@@ -95,6 +99,11 @@ pub fn compute(
     }
     let mut values = vec![0.0f32; n * n];
     let mut buried = vec![false; n];
+    // Hanging nodes' rows are combinations of their masters' rows, made afterwards.
+    let mut hanging = vec![false; n];
+    for (node, _) in &nodal.constraints {
+        hanging[*node as usize] = true;
+    }
     let done = AtomicUsize::new(0);
     progress.start(Stage::FormFactors, n as u64);
     let report = values
@@ -103,6 +112,9 @@ pub fn compute(
         .enumerate()
         .map(|(i, (row, buried))| {
             let mut report = FormFactorReport::default();
+            if hanging[i] {
+                return report;
+            }
             let normal = nodal.normals[i].as_dvec3();
             let points = [(nodal.collocation[i], 1.0)];
             let receiver = Receiver {
@@ -164,7 +176,8 @@ pub fn compute(
         })
         .reduce(FormFactorReport::default, FormFactorReport::merge);
     progress.finish(Stage::FormFactors);
-    let visible = replace_buried_rows(nodal, &mut values, &buried);
+    let visible = replace_buried_rows(nodal, &mut values, &buried, &hanging);
+    fold_constraints(nodal, &mut values);
     let report = FormFactorReport {
         seconds: start.elapsed().as_secs_f64(),
         ..report
@@ -172,10 +185,47 @@ pub fn compute(
     (FormFactors { n, values, visible }, report)
 }
 
+/// Folds the nodes that hang on an unsplit neighbour's edge into the free nodes they are
+/// combinations of: every row's weight on a hanging node goes to its masters (the
+/// radiosity there is `sum w_k B_k`), and a hanging node's own row becomes the same
+/// combination of its masters' rows, so that the solver keeps it at that value.
+fn fold_constraints(nodal: &NodalMesh, values: &mut [f32]) {
+    let n = nodal.len();
+    if nodal.constraints.is_empty() {
+        return;
+    }
+    values.par_chunks_mut(n.max(1)).for_each(|row| {
+        for (node, masters) in &nodal.constraints {
+            let f = std::mem::take(&mut row[*node as usize]);
+            if f != 0.0 {
+                for &(k, w) in masters {
+                    row[k as usize] += (w * f as f64) as f32;
+                }
+            }
+        }
+    });
+    for (node, masters) in &nodal.constraints {
+        let mut row = vec![0.0f32; n];
+        for &(k, w) in masters {
+            let master = &values[k as usize * n..(k as usize + 1) * n];
+            row.iter_mut()
+                .zip(master)
+                .for_each(|(r, f)| *r += (w * *f as f64) as f32);
+        }
+        values[*node as usize * n..(*node as usize + 1) * n].copy_from_slice(&row);
+    }
+}
+
 /// Gives each buried node the mean row of its neighbours that see the scene, in waves
 /// outward from the open ones (a node deep under an object takes the rows its neighbours
-/// took); returns the visible fraction per node (0 buried, 1 open).
-fn replace_buried_rows(nodal: &NodalMesh, values: &mut [f32], buried: &[bool]) -> Vec<f32> {
+/// took; hanging nodes, whose rows come later, are passed over); returns the visible
+/// fraction per node (0 buried, 1 open).
+fn replace_buried_rows(
+    nodal: &NodalMesh,
+    values: &mut [f32],
+    buried: &[bool],
+    hanging: &[bool],
+) -> Vec<f32> {
     let n = nodal.len();
     let mut filled: Vec<bool> = buried.iter().map(|b| !b).collect();
     loop {
@@ -185,7 +235,7 @@ fn replace_buried_rows(nodal: &NodalMesh, values: &mut [f32], buried: &[bool]) -
                 let open: Vec<u32> = nodal.neighbours[i]
                     .iter()
                     .copied()
-                    .filter(|&j| filled[j as usize])
+                    .filter(|&j| filled[j as usize] && !hanging[j as usize])
                     .collect();
                 (!open.is_empty()).then_some((i, open))
             })

@@ -188,6 +188,13 @@ pub struct NodalMesh {
     pub element_nodes: Vec<[u32; MAX_LOCAL_NODES]>,
     /// Nodes sharing an element with each node.
     pub neighbours: Vec<Vec<u32>>,
+    /// Bilinear nodes that hang on an unsplit neighbour's edge (after local refinement),
+    /// each with the free nodes and weights whose combination its value must be so that
+    /// the field stays continuous: `B_node = sum w_k B_k`. Sorted by node.
+    pub constraints: Vec<(u32, Vec<(u32, f64)>)>,
+    /// The same nodes where they lie: (element, edge from corner k to k + 1, position
+    /// along it, node), sorted, so the display can take them into the element's outline.
+    pub edge_nodes: Vec<(u32, u32, f64, u32)>,
 }
 
 impl NodalMesh {
@@ -203,6 +210,8 @@ impl NodalMesh {
             material: Vec::new(),
             element_nodes: Vec::with_capacity(mesh.elements.len()),
             neighbours: Vec::new(),
+            constraints: Vec::new(),
+            edge_nodes: Vec::new(),
         };
         // (mesh node a, mesh node b) -> nodes there, one per facing direction: a corner is
         // (a, a), an edge midpoint (min, max); centres are never shared.
@@ -258,6 +267,9 @@ impl NodalMesh {
                 x + (centre - x) * 1e-3
             })
             .collect();
+        if basis == Basis::Bilinear {
+            (nodal.constraints, nodal.edge_nodes) = hanging_constraints(mesh, &lookup);
+        }
         nodal.neighbours = vec![Vec::new(); nodal.positions.len()];
         for ids in &nodal.element_nodes {
             let ids: Vec<u32> = ids.iter().copied().filter(|&n| n != NO_NODE).collect();
@@ -270,6 +282,19 @@ impl NodalMesh {
             }
         }
         nodal
+    }
+
+    /// Sets every constrained node to the combination of free nodes it must equal.
+    pub fn apply_constraints(&self, values: &mut [[f64; 3]]) {
+        for (node, masters) in &self.constraints {
+            let mut v = [0.0; 3];
+            for &(k, w) in masters {
+                for c in 0..3 {
+                    v[c] += w * values[k as usize][c];
+                }
+            }
+            values[*node as usize] = v;
+        }
     }
 
     /// Number of nodes.
@@ -303,6 +328,73 @@ impl NodalMesh {
     }
 }
 
+/// The bilinear constraints of the nodes hanging on element edges: a node at `t` along an
+/// edge from corner `a` to `b` takes `(1 - t) B_a + t B_b`, the value the coarse element
+/// shows there (bilinear shape functions are linear along an edge). A corner may hang in
+/// turn on a coarser edge, so masters are resolved to free nodes.
+#[allow(clippy::type_complexity)]
+fn hanging_constraints(
+    mesh: &Mesh,
+    lookup: &HashMap<(u32, u32), Vec<(Vec3, u32)>>,
+) -> (Vec<(u32, Vec<(u32, f64)>)>, Vec<(u32, u32, f64, u32)>) {
+    let at = |node: u32, normal: Vec3| {
+        lookup.get(&(node, node)).and_then(|list| {
+            list.iter()
+                .find(|(n, _)| n.dot(normal) > 0.999)
+                .map(|&(_, id)| id)
+        })
+    };
+    let mut direct: HashMap<u32, Vec<(u32, f64)>> = HashMap::new();
+    let mut edge_nodes = Vec::new();
+    for h in super::hanging_nodes(mesh) {
+        let element = &mesh.elements[h.element as usize];
+        let normal = element.normal;
+        if let (Some(m), Some(a), Some(b)) = (
+            at(h.node, normal),
+            at(h.ends[0], normal),
+            at(h.ends[1], normal),
+        ) {
+            direct
+                .entry(m)
+                .or_insert_with(|| vec![(a, 1.0 - h.t), (b, h.t)]);
+            let edge = element.corners().iter().position(|&c| c == h.ends[0]);
+            edge_nodes.push((h.element, edge.unwrap_or(0) as u32, h.t, m));
+        }
+    }
+    edge_nodes.sort_by(|x, y| (x.0, x.1).cmp(&(y.0, y.1)).then(x.2.total_cmp(&y.2)));
+    fn resolve(
+        node: u32,
+        direct: &HashMap<u32, Vec<(u32, f64)>>,
+        depth: usize,
+        out: &mut Vec<(u32, f64)>,
+        weight: f64,
+    ) {
+        match direct.get(&node) {
+            Some(masters) if depth < 64 => {
+                for &(k, w) in masters {
+                    resolve(k, direct, depth + 1, out, weight * w);
+                }
+            }
+            _ => match out.iter_mut().find(|(k, _)| *k == node) {
+                Some(entry) => entry.1 += weight,
+                None => out.push((node, weight)),
+            },
+        }
+    }
+    let mut constraints: Vec<(u32, Vec<(u32, f64)>)> = direct
+        .keys()
+        .map(|&node| {
+            let mut masters = Vec::new();
+            for &(k, w) in &direct[&node] {
+                resolve(k, &direct, 1, &mut masters, w);
+            }
+            (node, masters)
+        })
+        .collect();
+    constraints.sort_by_key(|c| c.0);
+    (constraints, edge_nodes)
+}
+
 /// How far a higher-order solution departs from its next lower order, over a mesh: an
 /// estimate of the lower order's error, and so a bound on the order's own where the
 /// expansion converges.
@@ -331,18 +423,11 @@ impl NodalMesh {
             return None;
         }
         let grid: Vec<f64> = (0..=4).map(|k| k as f64 / 4.0).collect();
-        let (mut sum2, mut value2, mut area) = (0.0, 0.0, 0.0);
         let mut elements = Vec::with_capacity(mesh.elements.len());
         for (e, element) in mesh.elements.iter().enumerate() {
             let len = element.corner_count();
             let nodes: Vec<u32> = self.nodes_of(e).collect();
-            let mean: [f64; 3] = std::array::from_fn(|c| {
-                nodes[..len]
-                    .iter()
-                    .map(|&n| values[n as usize][c])
-                    .sum::<f64>()
-                    / len as f64
-            });
+            let mean = self.corner_mean(e, len, values);
             let mut worst = 0.0f64;
             for &u in &grid {
                 for &v in &grid {
@@ -364,21 +449,93 @@ impl NodalMesh {
                     }
                 }
             }
+            elements.push(worst);
+        }
+        Some(ErrorEstimate::of_elements(mesh, self, values, elements))
+    }
+
+    /// Mean of an element's corner values.
+    fn corner_mean(&self, e: usize, len: usize, values: &[[f64; 3]]) -> [f64; 3] {
+        let nodes = &self.element_nodes[e][..len];
+        std::array::from_fn(|c| {
+            nodes.iter().map(|&n| values[n as usize][c]).sum::<f64>() / len as f64
+        })
+    }
+}
+
+impl ErrorEstimate {
+    /// The summary of per-element errors (W/m^2), relative to the solution's area-weighted
+    /// RMS (taken from each element's corner mean).
+    pub fn of_elements(
+        mesh: &Mesh,
+        nodal: &NodalMesh,
+        values: &[[f64; 3]],
+        elements: Vec<f64>,
+    ) -> ErrorEstimate {
+        let (mut sum2, mut value2, mut area) = (0.0, 0.0, 0.0);
+        for (e, element) in mesh.elements.iter().enumerate() {
+            let mean = nodal.corner_mean(e, element.corner_count(), values);
             let a = element.area as f64;
-            sum2 += a * worst * worst;
+            sum2 += a * elements[e] * elements[e];
             value2 += a * mean.iter().map(|x| x * x).sum::<f64>() / 3.0;
             area += a;
-            elements.push(worst);
         }
         let rms = (sum2 / area.max(1e-300)).sqrt();
         let scale = (value2 / area.max(1e-300)).sqrt();
-        Some(ErrorEstimate {
+        ErrorEstimate {
             max: elements.iter().copied().fold(0.0, f64::max),
             rms,
             relative_rms: if scale > 0.0 { rms / scale } else { 0.0 },
             elements,
-        })
+        }
     }
+}
+
+/// Share of the estimated squared error that the elements marked for refinement hold
+/// (Dörfler's bulk criterion): the fewest elements, largest first, whose squared errors add
+/// up to it.
+pub const REFINED_SHARE: f64 = 0.8;
+
+/// Elements are not split below this fraction of the mesh's element size.
+const SMALLEST_EDGE: f64 = 1.0 / 64.0;
+
+/// The elements to split so that the error falls fastest, given an error per element
+/// (W/m^2): each relative to the element's mean radiosity (at least a hundredth of the
+/// scene's mean), squared and weighted by its area, as the probes of a lit scene weigh it;
+/// the largest are marked until they hold [`REFINED_SHARE`] of the sum. Elements already
+/// below `SMALLEST_EDGE` of the element size are left.
+pub fn marked(mesh: &Mesh, nodal: &NodalMesh, values: &[[f64; 3]], errors: &[f64]) -> Vec<bool> {
+    let level: Vec<f64> = (mesh.elements.iter().enumerate())
+        .map(|(e, element)| {
+            let mean = nodal.corner_mean(e, element.corner_count(), values);
+            mean[0].max(mean[1]).max(mean[2])
+        })
+        .collect();
+    let area: f64 = mesh.total_area().max(1e-300);
+    let mean = (mesh.elements.iter().zip(&level))
+        .map(|(e, b)| e.area as f64 * b)
+        .sum::<f64>()
+        / area;
+    let smallest = (mesh.element_size * SMALLEST_EDGE).powi(2);
+    let mut weighted: Vec<(f64, usize)> = (mesh.elements.iter().enumerate())
+        .filter(|(_, e)| e.area as f64 > smallest)
+        .map(|(k, e)| {
+            let relative = errors[k] / level[k].max(0.01 * mean).max(1e-300);
+            (e.area as f64 * relative * relative, k)
+        })
+        .collect();
+    weighted.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let total: f64 = weighted.iter().map(|w| w.0).sum();
+    let mut marked = vec![false; mesh.elements.len()];
+    let mut held = 0.0;
+    for (w, k) in weighted {
+        if held >= REFINED_SHARE * total || w <= 0.0 {
+            break;
+        }
+        marked[k] = true;
+        held += w;
+    }
+    marked
 }
 
 /// Every element split into `m x m` sub-cells (quads: a grid in the bilinear map; triangles:
@@ -481,6 +638,7 @@ impl SubCells {
 mod tests {
     use super::*;
     use crate::mesh::{mesh, Resolution};
+    use std::time::Instant;
 
     #[test]
     fn shape_functions_interpolate_and_sum_to_one() {
@@ -530,6 +688,109 @@ mod tests {
             let total: f64 = areas.iter().sum();
             assert!((total - m.total_area()).abs() < 1e-5 * total, "{total}");
             assert!((cells.mesh.total_area() - m.total_area()).abs() < 1e-5 * total);
+        }
+    }
+
+    #[test]
+    fn refined_bilinear_nodes_hang_on_their_neighbours_edges() {
+        // A unit square in 2 x 2 elements with a triangle beside it in the same surface; the
+        // element at the origin is split, then its child at the centre of the square again,
+        // so one midpoint hangs on a midpoint that hangs in turn.
+        let (mut b, m) = crate::scene::unit_square_builder();
+        b.face(
+            "g",
+            vec![Vec3::X, Vec3::new(1.8, 0.5, 0.0), Vec3::new(1.0, 1.0, 0.0)],
+            m,
+        );
+        let scene = b.build().unwrap();
+        let (coarse, _) = mesh(&scene, Resolution::ElementSize(0.5)).unwrap();
+        let first = coarse
+            .elements
+            .iter()
+            .position(|e| e.centroid.distance(Vec3::new(0.25, 0.25, 0.0)) < 1e-6)
+            .unwrap();
+        let mut marked = vec![false; coarse.elements.len()];
+        marked[first] = true;
+        let once = crate::mesh::refine(&scene, &coarse, &marked);
+        assert_eq!(once.elements.len(), coarse.elements.len() + 3);
+        let area = |m: &Mesh| m.total_area();
+        assert!((area(&once) - area(&coarse)).abs() < 1e-6);
+        let centre = once
+            .elements
+            .iter()
+            .position(|e| e.centroid.distance(Vec3::new(0.375, 0.375, 0.0)) < 1e-6)
+            .unwrap();
+        let mut marked = vec![false; once.elements.len()];
+        marked[centre] = true;
+        let twice = crate::mesh::refine(&scene, &once, &marked);
+
+        // Hanging: (0.5, 0.25) and (0.25, 0.5) on the unsplit neighbours' edges; (0.5,
+        // 0.375) and (0.375, 0.5) at a quarter of those edges; (0.25, 0.375) and (0.375,
+        // 0.25) on the unsplit siblings' edges. The triangle, in halves like the square,
+        // meets it node to node.
+        let hanging = crate::mesh::hanging_nodes(&twice);
+        let at = |n: u32| twice.nodes[n as usize];
+        let mut points: Vec<[i32; 2]> = hanging
+            .iter()
+            .map(|h| [(at(h.node).x * 8.0) as i32, (at(h.node).y * 8.0) as i32])
+            .collect();
+        points.sort();
+        assert_eq!(points, vec![[2, 3], [2, 4], [3, 2], [3, 4], [4, 2], [4, 3]]);
+
+        // Any free values: each hanging node takes the value the coarse edge shows there,
+        // so the field is continuous.
+        let nodal = NodalMesh::new(&twice, Basis::Bilinear);
+        assert_eq!(nodal.constraints.len(), 6);
+        let f = |p: Vec3| {
+            [
+                ((3.0 * p.x).sin() + 4.0 * p.y * p.y) as f64,
+                1.0,
+                p.x as f64,
+            ]
+        };
+        let mut values: Vec<[f64; 3]> = nodal.positions.iter().map(|&p| f(p)).collect();
+        nodal.apply_constraints(&mut values);
+        let node_at = |p: Vec3| {
+            nodal
+                .positions
+                .iter()
+                .position(|q| q.distance(p) < 1e-6)
+                .unwrap()
+        };
+        for h in &hanging {
+            let (m, a, b) = (
+                node_at(at(h.node)),
+                node_at(at(h.ends[0])),
+                node_at(at(h.ends[1])),
+            );
+            for c in 0..3 {
+                let edge = (1.0 - h.t) * values[a][c] + h.t * values[b][c];
+                assert!((values[m][c] - edge).abs() < 1e-12, "{h:?}: {c}");
+            }
+            // And it differs from what the free value would have been: the constraint did
+            // something.
+            assert!((values[m][0] - f(at(h.node))[0]).abs() > 1e-4, "{h:?}");
+        }
+        // The display takes the hanging nodes into the coarse elements' outlines: every
+        // edge has its twin but those on the outline of the two polygons.
+        let (lit, _) = crate::reconstruct::nodal::nodal(&twice, &nodal, &values, Instant::now());
+        let edges: Vec<(u32, u32)> = (lit.triangles.iter())
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+            .collect();
+        let open: f32 = (edges.iter())
+            .filter(|(a, b)| !edges.contains(&(*b, *a)))
+            .map(|&(a, b)| lit.positions[a as usize].distance(lit.positions[b as usize]))
+            .sum();
+        let slant = 2.0 * Vec3::new(0.8, 0.5, 0.0).length();
+        assert!((open - (3.0 + slant)).abs() < 1e-4, "{open}");
+        // The masters are free nodes, with weights summing to one.
+        for (_, masters) in &nodal.constraints {
+            let sum: f64 = masters.iter().map(|m| m.1).sum();
+            assert!((sum - 1.0).abs() < 1e-12);
+            assert!(masters.iter().all(|m| nodal
+                .constraints
+                .binary_search_by_key(&m.0, |c| c.0)
+                .is_err()));
         }
     }
 }

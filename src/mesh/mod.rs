@@ -308,6 +308,97 @@ pub fn conforming(scene: &Scene, cells: &[Cell]) -> (Mesh, Vec<u32>) {
     (mesh, cell_of)
 }
 
+/// The mesh with each marked element split once by [`split_cell`]; the others are kept
+/// as they are, so a split element's new edge midpoints hang on the edges of unsplit
+/// neighbours ([`hanging_nodes`]). Nodes stay shared within a surface.
+pub fn refine(scene: &Scene, mesh: &Mesh, marked: &[bool]) -> Mesh {
+    let mut builder = Builder::default();
+    for (e, element) in mesh.elements.iter().enumerate() {
+        let polygon = &scene.polygons[element.polygon as usize];
+        let (p, len) = mesh.corner_positions(element);
+        if marked.get(e).copied().unwrap_or(false) {
+            let mut c = [Vec3::ZERO; 4];
+            for k in 0..len {
+                c[k] = p[k].as_vec3();
+            }
+            for (child, n) in split_cell(&c, len) {
+                let corners: Vec<DVec3> = child[..n].iter().map(|v| v.as_dvec3()).collect();
+                builder.element(element.polygon, polygon, &corners);
+            }
+        } else {
+            builder.element(element.polygon, polygon, &p[..len]);
+        }
+    }
+    Mesh {
+        nodes: builder.nodes,
+        node_surface: builder.node_surface,
+        elements: builder.elements,
+        element_size: mesh.element_size,
+    }
+}
+
+/// A node inside an element's edge that is not one of its corners: where a neighbour was
+/// split and the element was not.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HangingNode {
+    /// The node.
+    pub node: u32,
+    /// Element whose edge it lies on.
+    pub element: u32,
+    /// The edge's end corners (mesh nodes).
+    pub ends: [u32; 2],
+    /// Where along the edge, from `ends[0]` (0) to `ends[1]` (1).
+    pub t: f64,
+}
+
+/// Every node of the mesh lying at a midpoint, midpoint of a midpoint, and so on, of an
+/// element's edge within the same surface: the points that [`refine`] leaves hanging.
+pub fn hanging_nodes(mesh: &Mesh) -> Vec<HangingNode> {
+    let mut lookup = HashMap::with_capacity(mesh.nodes.len());
+    for (k, (p, &surface)) in mesh.nodes.iter().zip(&mesh.node_surface).enumerate() {
+        lookup.insert(Builder::key(surface, p.as_dvec3()), k as u32);
+    }
+    let mut out = Vec::new();
+    let mut found = Vec::new();
+    for (e, element) in mesh.elements.iter().enumerate() {
+        let corners = element.corners();
+        for k in 0..corners.len() {
+            let ends = [corners[k], corners[(k + 1) % corners.len()]];
+            let (a, b) = (mesh.nodes[ends[0] as usize], mesh.nodes[ends[1] as usize]);
+            found.clear();
+            edge_nodes(&lookup, element.surface, (a, 0.0), (b, 1.0), 0, &mut found);
+            out.extend(found.iter().map(|&(node, t)| HangingNode {
+                node,
+                element: e as u32,
+                ends,
+                t,
+            }));
+        }
+    }
+    out
+}
+
+/// The nodes at the dyadic points of the edge from `a` to `b` (positions and parameters).
+fn edge_nodes(
+    lookup: &HashMap<(SurfaceId, [i64; 3]), u32>,
+    surface: SurfaceId,
+    a: (Vec3, f64),
+    b: (Vec3, f64),
+    depth: usize,
+    out: &mut Vec<(u32, f64)>,
+) {
+    let m = ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0);
+    if depth >= MAX_EDGE_DEPTH {
+        return;
+    }
+    let Some(&node) = lookup.get(&Builder::key(surface, m.0.as_dvec3())) else {
+        return;
+    };
+    edge_nodes(lookup, surface, a, m, depth + 1, out);
+    out.push((node, m.1));
+    edge_nodes(lookup, surface, m, b, depth + 1, out);
+}
+
 #[derive(Default)]
 struct Builder {
     nodes: Vec<Vec3>,

@@ -3,7 +3,9 @@
 //! a surface by construction). Bilinear elements are drawn as their corner triangles;
 //! quadratic ones are split at their edge-midpoint and centre nodes (a quad into four
 //! quads, a triangle into four triangles), so every node is a vertex and Gouraud
-//! interpolation follows the quadratic between them.
+//! interpolation follows the quadratic between them. A bilinear element with nodes of split
+//! neighbours hanging on its edges is drawn as a fan through them, so the display has no
+//! T-vertices.
 
 use super::{LitMesh, ReconstructReport};
 use crate::mesh::basis::{Basis, NodalMesh};
@@ -38,19 +40,51 @@ pub fn nodal(
     radiosity: &[[f64; 3]],
     start: Instant,
 ) -> (LitMesh, ReconstructReport) {
-    let mut triangles = Vec::new();
-    for (e, element) in mesh.elements.iter().enumerate() {
-        let ids = &nodal.element_nodes[e];
-        for t in local_triangles(nodal.basis, element.corner_count()) {
-            triangles.push(t.map(|a| ids[a]));
-        }
-    }
-    let lit = LitMesh {
+    let mut lit = LitMesh {
         positions: nodal.positions.clone(),
         normals: nodal.normals.clone(),
         radiosity: radiosity.iter().map(|b| b.map(|x| x as f32)).collect(),
-        triangles,
+        triangles: Vec::new(),
     };
+    let mut hanging = nodal.edge_nodes.iter().peekable();
+    for (e, element) in mesh.elements.iter().enumerate() {
+        let ids = &nodal.element_nodes[e];
+        let len = element.corner_count();
+        if hanging.peek().is_some_and(|h| h.0 as usize == e) {
+            // Nodes of split neighbours hang on this element's edges: draw it as a fan
+            // about its centre through them, so no edge has a vertex on one side only
+            // (their values lie on the edge's line, so the shading is the same).
+            let mut ring = Vec::new();
+            for k in 0..len {
+                ring.push(ids[k]);
+                while let Some(&&(_, _, _, node)) = hanging
+                    .peek()
+                    .filter(|h| h.0 as usize == e && h.1 as usize == k)
+                {
+                    ring.push(node);
+                    hanging.next();
+                }
+            }
+            let centre = lit.positions.len() as u32;
+            let corners = &ids[..len];
+            let mean = |f: &dyn Fn(u32) -> glam::Vec3| {
+                corners.iter().map(|&n| f(n)).sum::<glam::Vec3>() / len as f32
+            };
+            let position = mean(&|n| nodal.positions[n as usize]);
+            let value = mean(&|n| glam::Vec3::from(lit.radiosity[n as usize]));
+            lit.positions.push(position);
+            lit.normals.push(element.normal);
+            lit.radiosity.push(value.to_array());
+            for k in 0..ring.len() {
+                lit.triangles
+                    .push([ring[k], ring[(k + 1) % ring.len()], centre]);
+            }
+            continue;
+        }
+        for t in local_triangles(nodal.basis, len) {
+            lit.triangles.push(t.map(|a| ids[a]));
+        }
+    }
     let report = ReconstructReport::without_rays(&lit, start);
     (lit, report)
 }
