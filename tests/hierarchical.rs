@@ -38,10 +38,11 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
         .map(|b| (b[0] as f64 / expected - 1.0).abs())
         .fold(0.0, f64::max);
     let e = &out.report.solve.energy;
-    // Measured: mean +0.7 %, worst vertex 6.0 % (on the cube's edges).
-    assert!(mean.abs() < 1.2e-2, "mean radiosity off by {mean}");
+    // Measured: mean +0.35 %, worst vertex 6.9 % (on the cube's edges). Sources taken as
+    // points rather than disks: +0.94 %.
+    assert!(mean.abs() < 5e-3, "mean radiosity off by {mean}");
     assert!(worst < 0.08, "a display vertex is off by {worst}");
-    // Closed: all that is emitted is absorbed (measured +1.4 %). The link sums' own error,
+    // Closed: all that is emitted is absorbed (measured +0.7 %). The link sums' own error,
     // reported as escaped light, is larger (measured 4 %).
     assert!((e.absorbed[0] / e.emitted[0] - 1.0).abs() < 0.02, "{e:?}");
     assert!(e.escaped[0] < 0.06 * e.emitted[0], "{e:?}");

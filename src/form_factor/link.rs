@@ -9,7 +9,9 @@
 //!
 //! Where a cluster takes part, surfaces are far enough apart to be treated as points: the
 //! irradiance at a patch of normal `n` from a cluster `S` in direction `w` at distance `d` is
-//! `I_S(w) (n . -w) / d^2`, with `pi I_S(w) = sum_k B_k A_k max(0, n_k . w)` estimated by
+//! `I_S(w) (n . -w) / (d^2 + A_p / pi)`, with `pi I_S(w) = sum_k B_k A_k max(0, n_k . w)`
+//! and `A_p` the source's projected area (a disk rather than a point, so that the factor
+//! stays below one as clusters come close). `I_S` is estimated by
 //! a [`super::lobe::Lobe`] and bounded by the six-axis weights of
 //! [`crate::mesh::hierarchy`]. The transfer is bounded with the
 //! distance between the nodes' bounding spheres and directions widened by their angular
@@ -168,12 +170,19 @@ pub fn projected_area(h: &Hierarchy, id: NodeId, w: Vec3, weights: &[f32; 6]) ->
 /// The geometric factor of a link that involves a cluster, to be multiplied by the source's
 /// radiosity (patch source) or its six-axis power (cluster source) in the gather:
 ///
-/// - patch receiver, cluster source: `max(0, n_R . u) / (pi d^2)`;
-/// - cluster receiver, patch source: `A_S max(0, -n_S . u) / (pi d^2)`;
-/// - two clusters: `1 / (pi d^2)`.
+/// - patch receiver, cluster source: `max(0, n_R . u) / (pi d^2 + A_p)`;
+/// - cluster receiver, patch source: `A_S max(0, -n_S . u) / (pi d^2 + A_p)`;
+/// - two clusters: `1 / (pi d^2 + A_p)`,
+///
+/// with `A_p` the source's area projected toward the receiver.
 pub fn cluster_factor(h: &Hierarchy, r: NodeId, s: NodeId, g: &PointCoupling) -> f64 {
     let (rn, sn) = (h.node(r), h.node(s));
-    let inv = 1.0 / (PI * g.distance * g.distance);
+    // The source seen as a disk of its projected area `A_p` rather than a point:
+    // `A_p / (pi d^2 + A_p)` is the exact factor of a facing disk on its axis, and stays
+    // below one as clusters come close, where `A_p / (pi d^2)` overshoots.
+    let w = -g.direction;
+    let disk = projected_area(h, s, w, &axis_weights(w)) as f64;
+    let inv = 1.0 / (PI * g.distance * g.distance + disk);
     let mut f = inv;
     if rn.is_patch() {
         f *= rn.normal.dot(g.direction).max(0.0) as f64;
@@ -345,7 +354,7 @@ mod tests {
                 assert!((e.factor - far).abs() < 3e-3 * far, "{} vs {far}", e.factor);
                 let g = point_coupling(&h, 0, 1);
                 let c = cluster_factor(&h, 0, 1, &g);
-                // Patch-patch through the point formula: A_S cos cos / (pi d^2).
+                // Patch-patch through the disk formula: A_S cos cos / (pi d^2 + A_S).
                 assert!((c - far).abs() < 1e-3 * far, "{c} vs {far}");
             }
             assert!(
