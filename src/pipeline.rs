@@ -894,8 +894,9 @@ impl Report {
                 self.adaptive.iter().map(f).collect::<Vec<_>>().join(" -> ")
             };
             format!(
-                "\x20 adaptive      {} passes: nodes {}, estimate {} ({} hanging at the end)\n",
+                "\x20 adaptive      {} pass{}: nodes {}, estimate {} ({} hanging at the end)\n",
                 self.adaptive.len() - 1,
+                if self.adaptive.len() == 2 { "" } else { "es" },
                 steps(&|p| p.nodes.to_string()),
                 steps(&|p| format!("{:.1} %", 100.0 * p.estimate)),
                 self.adaptive.last().map_or(0, |p| p.hanging),

@@ -113,6 +113,8 @@ pub fn compute(
         .map(|(i, (row, buried))| {
             let mut report = FormFactorReport::default();
             if hanging[i] {
+                let k = done.fetch_add(1, Ordering::Relaxed) + 1;
+                progress.advance(Stage::FormFactors, k as u64);
                 return report;
             }
             let normal = nodal.normals[i].as_dvec3();
