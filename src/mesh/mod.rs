@@ -8,6 +8,10 @@
 //! surface; elements of different surfaces never share nodes.
 //!
 //! Given a target element count instead, `h` is found by bisection on the exact count.
+//!
+//! Adaptive refinement splits marked elements in four ([`refine`]); the new edge midpoints
+//! that lie on an unsplit neighbour's edge hang there ([`hanging_nodes`]), and the basis
+//! constrains them to it.
 
 pub mod basis;
 pub mod hierarchy;
