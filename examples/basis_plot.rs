@@ -1,6 +1,6 @@
 //! Error against unknowns and against time for the three bases (constant, bilinear,
-//! quadratic) and for bilinear elements refined adaptively: on the Cornell box (relative RMS over the path-traced reference's 379
-//! probes) and on the ceiling light over a floor (relative RMS of the floor's field against
+//! quadratic) and for bilinear elements refined adaptively: on the Cornell box (relative
+//! RMS over the path-traced reference's 379 probes) and on the ceiling light over a floor (relative RMS of the floor's field against
 //! Lambert's exact `B = pi Le F(x -> light)`). Prints a Markdown table and writes an SVG
 //! with both plots, log-log.
 //!
@@ -22,20 +22,26 @@ use std::time::Instant;
 
 /// A series: its name, then (basis, adaptive passes) with the element count on the
 /// Cornell box, and with the element size on the ceiling light.
-type Series = (
-    &'static str,
-    Vec<((Basis, usize), usize)>,
-    Vec<((Basis, usize), f64)>,
-);
+struct Series {
+    name: String,
+    cornell: Vec<((Basis, usize), usize)>,
+    lambert: Vec<((Basis, usize), f64)>,
+}
 
 /// One solved configuration.
 struct Point {
     case: &'static str,
-    series: &'static str,
+    series: String,
     unknowns: usize,
     seconds: f64,
     error: f64,
 }
+
+/// Name of the adaptive series.
+const ADAPTIVE: &str = "bilinear adaptive";
+
+/// The bases, each a series of uniform meshes.
+const BASES: [Basis; 3] = [Basis::Constant, Basis::Bilinear, Basis::Quadratic];
 
 fn solve_timed(scene: &scene::Scene, settings: &Settings) -> anyhow::Result<(Output, f64)> {
     let t = Instant::now();
@@ -75,46 +81,24 @@ fn main() -> anyhow::Result<()> {
 
     // Uniform meshes of each basis; adaptive bilinear runs from a coarse mesh, one run per
     // number of passes.
-    let uniform = |basis: Basis| (basis, 0);
-    let configurations: [Series; 4] = [
-        (
-            "constant",
-            [250, 500, 1000, 2000]
-                .map(|n| (uniform(Basis::Constant), n))
-                .to_vec(),
-            [0.5, 0.25, 0.125, 0.0625]
-                .map(|h| (uniform(Basis::Constant), h))
-                .to_vec(),
-        ),
-        (
-            "bilinear",
-            [250, 500, 1000, 2000]
-                .map(|n| (uniform(Basis::Bilinear), n))
-                .to_vec(),
-            [0.5, 0.25, 0.125, 0.0625]
-                .map(|h| (uniform(Basis::Bilinear), h))
-                .to_vec(),
-        ),
-        (
-            "quadratic",
-            [250, 500, 1000, 2000]
-                .map(|n| (uniform(Basis::Quadratic), n))
-                .to_vec(),
-            [0.5, 0.25, 0.125, 0.0625]
-                .map(|h| (uniform(Basis::Quadratic), h))
-                .to_vec(),
-        ),
-        (
-            "bilinear adaptive",
-            [0, 1, 2].map(|k| ((Basis::Bilinear, k), 1000)).to_vec(),
-            [0, 1, 2, 3].map(|k| ((Basis::Bilinear, k), 0.25)).to_vec(),
-        ),
-    ];
+    let mut configurations: Vec<Series> = BASES
+        .into_iter()
+        .map(|basis| Series {
+            name: basis.to_string(),
+            cornell: [250, 500, 1000, 2000].map(|n| ((basis, 0), n)).to_vec(),
+            lambert: [0.5, 0.25, 0.125, 0.0625].map(|h| ((basis, 0), h)).to_vec(),
+        })
+        .collect();
+    configurations.push(Series {
+        name: ADAPTIVE.into(),
+        cornell: [0, 1, 2].map(|k| ((Basis::Bilinear, k), 1000)).to_vec(),
+        lambert: [0, 1, 2, 3].map(|k| ((Basis::Bilinear, k), 0.25)).to_vec(),
+    });
     let mut points = Vec::new();
     let cornell = scene::cornell_box();
-    for (series, on_cornell, on_lambert) in configurations {
+    for series in configurations {
         // Constant elements are shown as the default preset shows them (final gather).
-        for ((basis, passes), elements) in on_cornell {
+        for &((basis, passes), elements) in &series.cornell {
             let mut s = Settings {
                 resolution: Resolution::ElementCount(elements),
                 basis,
@@ -126,13 +110,13 @@ fn main() -> anyhow::Result<()> {
             let score = evaluate::score(&out.lit, &probes, Matching::default());
             points.push(Point {
                 case: "cornell",
-                series,
+                series: series.name.clone(),
                 unknowns: unknowns(&out),
                 seconds,
                 error: score.overall.rel_rms,
             });
         }
-        for ((basis, passes), size) in on_lambert {
+        for &((basis, passes), size) in &series.lambert {
             let mut s = Settings {
                 resolution: Resolution::ElementSize(size),
                 basis,
@@ -144,7 +128,7 @@ fn main() -> anyhow::Result<()> {
             let (out, seconds) = solve_timed(&lambert, &s)?;
             points.push(Point {
                 case: "ceiling light",
-                series,
+                series: series.name.clone(),
                 unknowns: unknowns(&out),
                 seconds,
                 error: evaluate::field_error(&out, floor, exact),
@@ -170,7 +154,8 @@ fn plot(points: &[Point], path: &str) -> anyhow::Result<()> {
     root.fill(&WHITE)?;
     let panels = root.split_evenly((2, 2));
     let colours = [RED, BLUE, GREEN, MAGENTA];
-    let series = ["constant", "bilinear", "quadratic", "bilinear adaptive"];
+    let mut series: Vec<String> = BASES.iter().map(|b| b.to_string()).collect();
+    series.push(ADAPTIVE.into());
     for (k, panel) in panels.iter().enumerate() {
         let case = if k < 2 { "cornell" } else { "ceiling light" };
         let by_time = k % 2 == 1;

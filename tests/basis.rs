@@ -76,11 +76,9 @@ fn rows_sum_to_one_in_the_closed_cube() {
     }
 }
 
-/// Relative RMS error on the floor of the radiosity field the solution represents, against
-/// Lambert's point values `B = pi Le F(x -> light)`.
-fn lambert_field_error(basis: Basis, element_size: f64) -> f64 {
-    let scene = case_scene("case5a_ceiling_light");
-    let out = run(&scene, &settings(basis, element_size));
+/// Relative RMS error on the floor of the ceiling-light scene of the radiosity field a
+/// solution represents, against Lambert's point values `B = pi Le F(x -> light)`.
+fn lambert_error(scene: &radiosity::scene::Scene, out: &pipeline::Output) -> f64 {
     let light = [
         DVec3::new(-0.5, -0.5, 2.0),
         DVec3::new(-0.5, 0.5, 2.0),
@@ -92,9 +90,16 @@ fn lambert_field_error(basis: Basis, element_size: f64) -> f64 {
         .iter()
         .position(|m| m.name == "floor")
         .unwrap() as u32;
-    evaluate::field_error(&out, floor, |x| {
+    evaluate::field_error(out, floor, |x| {
         std::f64::consts::PI * point_to_polygon(x, DVec3::Z, &light, -DVec3::Z)
     })
+}
+
+/// [`lambert_error`] of a uniform mesh.
+fn lambert_field_error(basis: Basis, element_size: f64) -> f64 {
+    let scene = case_scene("case5a_ceiling_light");
+    let out = run(&scene, &settings(basis, element_size));
+    lambert_error(&scene, &out)
 }
 
 #[test]
@@ -265,25 +270,14 @@ fn adaptive_refinement_beats_a_finer_uniform_mesh_on_the_cornell_box() {
 #[test]
 fn each_adaptive_pass_lowers_the_error_of_lamberts_field() {
     let scene = case_scene("case5a_ceiling_light");
-    let light = [
-        DVec3::new(-0.5, -0.5, 2.0),
-        DVec3::new(-0.5, 0.5, 2.0),
-        DVec3::new(0.5, 0.5, 2.0),
-        DVec3::new(0.5, -0.5, 2.0),
-    ];
-    let floor = scene
-        .materials
-        .iter()
-        .position(|m| m.name == "floor")
-        .unwrap() as u32;
     let error = |passes: usize| {
         let mut s = settings(Basis::Bilinear, 0.25);
         s.adaptive_passes = passes;
         let out = run(&scene, &s);
-        let e = evaluate::field_error(&out, floor, |x| {
-            std::f64::consts::PI * point_to_polygon(x, DVec3::Z, &light, -DVec3::Z)
-        });
-        (e, out.nodes.as_ref().unwrap().len())
+        (
+            lambert_error(&scene, &out),
+            out.nodes.as_ref().unwrap().len(),
+        )
     };
     // Each pass splits where the field varies most, under the light's edge, and the
     // error against Lambert's values falls. Measured: 314 nodes 0.530 %, 850 nodes

@@ -255,7 +255,7 @@ pub fn split_cell(c: &[Vec3; 4], len: usize) -> [([Vec3; 4], usize); 4] {
     }
 }
 
-/// Deepest chain of edge midpoints [`conforming`] follows (far below f32 resolution).
+/// Deepest chain of edge midpoints followed along an edge (far below f32 resolution).
 const MAX_EDGE_DEPTH: usize = 40;
 
 /// A mesh of cells made by repeated [`split_cell`] (cells of one surface may be split to
@@ -283,7 +283,6 @@ pub fn conforming(scene: &Scene, cells: &[Cell]) -> (Mesh, Vec<u32>) {
                 polygon.surface,
                 corners[k],
                 corners[(k + 1) % cell.len],
-                0,
                 &mut ring,
             );
         }
@@ -432,18 +431,10 @@ impl Builder {
 
     /// Appends to `ring`, in order from `a` to `b`, the existing nodes at the midpoints of
     /// the edge, of its halves, and so on.
-    fn midpoints(&self, surface: SurfaceId, a: Vec3, b: Vec3, depth: usize, ring: &mut Vec<Vec3>) {
-        let m = (a + b) / 2.0;
-        if depth >= MAX_EDGE_DEPTH
-            || !self
-                .lookup
-                .contains_key(&Builder::key(surface, m.as_dvec3()))
-        {
-            return;
-        }
-        self.midpoints(surface, a, m, depth + 1, ring);
-        ring.push(m);
-        self.midpoints(surface, m, b, depth + 1, ring);
+    fn midpoints(&self, surface: SurfaceId, a: Vec3, b: Vec3, ring: &mut Vec<Vec3>) {
+        let mut found = Vec::new();
+        edge_nodes(&self.lookup, surface, (a, 0.0), (b, 1.0), 0, &mut found);
+        ring.extend(found.iter().map(|&(node, _)| self.nodes[node as usize]));
     }
 
     fn element(&mut self, index: u32, polygon: &Polygon, corners: &[DVec3]) {

@@ -10,6 +10,7 @@
 use super::{LitMesh, ReconstructReport};
 use crate::mesh::basis::{Basis, NodalMesh};
 use crate::mesh::Mesh;
+use glam::Vec3;
 use std::time::Instant;
 
 /// Local node triples of the display triangles of one element (see
@@ -65,13 +66,14 @@ pub fn nodal(
                     hanging.next();
                 }
             }
+            // The centre's value is the corners' mean, as the bilinear map has it there.
             let centre = lit.positions.len() as u32;
             let corners = &ids[..len];
-            let mean = |f: &dyn Fn(u32) -> glam::Vec3| {
-                corners.iter().map(|&n| f(n)).sum::<glam::Vec3>() / len as f32
-            };
-            let position = mean(&|n| nodal.positions[n as usize]);
-            let value = mean(&|n| glam::Vec3::from(lit.radiosity[n as usize]));
+            let (mut position, mut value) = (Vec3::ZERO, Vec3::ZERO);
+            for &n in corners {
+                position += nodal.positions[n as usize] / len as f32;
+                value += Vec3::from(lit.radiosity[n as usize]) / len as f32;
+            }
             lit.positions.push(position);
             lit.normals.push(element.normal);
             lit.radiosity.push(value.to_array());
