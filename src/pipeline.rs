@@ -68,8 +68,8 @@ pub struct Settings {
     /// Vertex reconstruction.
     pub reconstruct: ReconstructSettings,
     /// How radiosity varies inside an element (dense solvers). Default constant. With a
-    /// higher-order basis the nodal values are the display's vertices and `reconstruct`
-    /// is not used.
+    /// higher-order basis `reconstruct`'s gather takes the basis's field as its source, and
+    /// its average stands for the field itself: the nodes are the display's vertices.
     #[serde(default)]
     pub basis: Basis,
     /// Adaptive refinement passes (bilinear basis): after each solve the elements that
@@ -765,9 +765,32 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
             continue;
         }
 
-        // Reconstruct: the nodes are the vertices.
-        let (lit, reconstruct_report) =
-            reconstruct::nodal::nodal(&mesh, &nodal, &solution.radiosity, Instant::now());
+        // Reconstruct: the nodes as the vertices, or a gather from the field (the sub-cells
+        // that integrated the basis, as sources) at the vertices of the elements split
+        // until their edges are `display_subdivision` times shorter.
+        let (lit, reconstruct_report) = match settings.reconstruct.method {
+            reconstruct::Method::Average => {
+                reconstruct::nodal::nodal(&mesh, &nodal, &solution.radiosity, Instant::now())
+            }
+            reconstruct::Method::Gather => {
+                let t = Instant::now();
+                let k = settings.reconstruct.display_subdivision.max(1);
+                let levels = k.next_power_of_two().trailing_zeros() as usize;
+                let (display, _) = mesh::conforming(scene, &mesh::split_cells(&mesh, levels));
+                seconds.mesh += t.elapsed().as_secs_f64();
+                let context = TransferContext {
+                    shadow_rays: settings.reconstruct.shadow_rays.div_ceil(m * m),
+                    ..context
+                };
+                let values = cells.values(&nodal, &solution.radiosity);
+                let source = ElementSolution {
+                    geometry: &geometry,
+                    radiosity: &values,
+                };
+                let seed = settings.form_factors.seed;
+                reconstruct::gather(scene, &display, &source, &context, seed, progress)
+            }
+        };
         seconds.reconstruct = reconstruct_report.seconds;
         let report = Report {
             scene: scene.name.clone(),

@@ -218,16 +218,19 @@ fn bilinear_matches_the_reference_probes_on_the_cornell_box() {
         assert_eq!(score.unmatched, 0);
         score.overall.rel_rms
     };
+    let nodal = score(Basis::Bilinear, reconstruct::Method::Average);
     let bilinear = score(Basis::Bilinear, reconstruct::Method::Gather);
     let averaged = score(Basis::Constant, reconstruct::Method::Average);
     let gathered = score(Basis::Constant, reconstruct::Method::Gather);
-    // Measured at 1000 elements: bilinear 3.78 %, constant with the final gather 3.05 %,
-    // constant averaged 9.44 %. The nodal values need no gather to beat averaging.
+    // Measured at 1000 elements: bilinear 3.78 % at the nodes, 3.21 % gathered from its
+    // field; constant elements 3.05 % gathered, 9.44 % averaged. The nodal values need no
+    // gather to beat averaging; gathered, both bases are second order in the sources.
+    assert!(nodal < averaged / 2.0, "{nodal} vs {averaged}");
+    assert!(bilinear < 0.9 * nodal, "{bilinear} vs {nodal}");
     assert!(
-        (bilinear - gathered).abs() < 0.015,
+        (bilinear - gathered).abs() < 0.01,
         "{bilinear} vs {gathered}"
     );
-    assert!(bilinear < averaged / 2.0, "{bilinear} vs {averaged}");
 }
 
 #[test]
@@ -243,6 +246,7 @@ fn adaptive_refinement_beats_a_finer_uniform_mesh_on_the_cornell_box() {
         s.resolution = Resolution::ElementCount(elements);
         s.basis = Basis::Bilinear;
         s.adaptive_passes = passes;
+        s.reconstruct.method = reconstruct::Method::Average;
         let out = run(&scene, &s);
         let score = evaluate::score(&out.lit, &probes, Matching::default());
         assert_eq!(score.unmatched, 0);

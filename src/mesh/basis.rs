@@ -621,6 +621,24 @@ impl SubCells {
         cells
     }
 
+    /// The field of nodal values `radiosity` at each sub-cell's centroid,
+    /// `B(y_s) = sum_a N_a(y_s) B_a`: the sub-cells as a piecewise-constant source.
+    pub fn values(&self, nodal: &NodalMesh, radiosity: &[[f64; 3]]) -> Vec<[f64; 3]> {
+        self.parent
+            .iter()
+            .zip(&self.shape)
+            .map(|(&e, shape)| {
+                let mut b = [0.0; 3];
+                for (a, node) in nodal.nodes_of(e as usize).enumerate() {
+                    for c in 0..3 {
+                        b[c] += shape[a] as f64 * radiosity[node as usize][c];
+                    }
+                }
+                b
+            })
+            .collect()
+    }
+
     /// `∫ N_a dA` over the elements, summed per node (m^2): each node's share of the area.
     pub fn node_areas(&self, nodal: &NodalMesh) -> Vec<f64> {
         let mut area = vec![0.0; nodal.len()];

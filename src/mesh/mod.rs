@@ -311,6 +311,31 @@ pub fn conforming(scene: &Scene, cells: &[Cell]) -> (Mesh, Vec<u32>) {
     (mesh, cell_of)
 }
 
+/// Every element of `mesh` as a cell, split `levels` times by [`split_cell`] (4^levels
+/// cells each): with [`conforming`], a finer display mesh that follows a locally refined
+/// one.
+pub fn split_cells(mesh: &Mesh, levels: usize) -> Vec<Cell> {
+    let mut cells = Vec::with_capacity(mesh.elements.len() << (2 * levels));
+    for element in &mesh.elements {
+        let (p, len) = mesh.corner_positions(element);
+        let mut stack = vec![(p.map(|c| c.as_vec3()), len, 0)];
+        while let Some((corners, len, level)) = stack.pop() {
+            if level == levels {
+                cells.push(Cell {
+                    polygon: element.polygon,
+                    corners,
+                    len,
+                });
+            } else {
+                for (c, n) in split_cell(&corners, len) {
+                    stack.push((c, n, level + 1));
+                }
+            }
+        }
+    }
+    cells
+}
+
 /// The mesh with each marked element split once by [`split_cell`]; the others are kept
 /// as they are, so a split element's new edge midpoints hang on the edges of unsplit
 /// neighbours ([`hanging_nodes`]). Nodes stay shared within a surface.
@@ -635,6 +660,31 @@ mod tests {
         // a ring of seven points, fanned into seven triangles about its centroid.
         let right = cell_of.iter().filter(|&&c| c == 10).count();
         assert_eq!(right, 7);
+    }
+
+    #[test]
+    fn split_cells_tile_each_element_in_four_per_level() {
+        let scene = cornell_box();
+        let (mesh, _) = mesh(&scene, Resolution::ElementSize(0.1)).unwrap();
+        let cells = split_cells(&mesh, 2);
+        assert_eq!(cells.len(), 16 * mesh.elements.len());
+        let (display, cell_of) = conforming(&scene, &cells);
+        assert_eq!(cell_of.len(), display.elements.len());
+        let rel = (display.total_area() - mesh.total_area()).abs() / mesh.total_area();
+        assert!(rel < 1e-5, "{rel}");
+        // Uniformly split, no cell takes a neighbour's midpoint: the cells are the elements.
+        assert_eq!(display.elements.len(), cells.len());
+        let longest = |m: &Mesh| {
+            m.elements
+                .iter()
+                .flat_map(|e| {
+                    let (p, len) = m.corner_positions(e);
+                    (0..len).map(move |k| p[k].distance(p[(k + 1) % len]))
+                })
+                .fold(0.0, f64::max)
+        };
+        let ratio = longest(&display) / longest(&mesh);
+        assert!((ratio - 0.25).abs() < 1e-3, "{ratio}");
     }
 
     #[test]

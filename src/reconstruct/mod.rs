@@ -11,6 +11,10 @@
 //!   with the closed-form point-to-polygon kernel and shadow rays. The display mesh may be
 //!   finer than the solution mesh.
 //!
+//! A higher-order solution is gathered the same way, from its field at the sub-cells that
+//! integrated the basis, `B(y_s) = sum_a N_a(y_s) B_a`; in place of the average it is shown
+//! at its nodes ([`nodal`]).
+//!
 //! Vertices are never shared between surfaces, so nothing bleeds across surfaces, materials
 //! or creases.
 
