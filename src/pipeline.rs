@@ -512,6 +512,7 @@ fn run_hierarchical(
         elements: display.elements.len(),
         nodes: display.nodes.len(),
         element_size: h,
+        footprints: 0,
     };
     seconds.mesh = t.elapsed().as_secs_f64();
 
@@ -685,7 +686,7 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
     let mut seconds = StageTimes::default();
     let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
     let t = Instant::now();
-    let (mut mesh, _) = mesh::mesh(scene, settings.resolution)?;
+    let (mut mesh, _) = mesh::mesh_whole(scene, settings.resolution)?;
     seconds.mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
@@ -706,6 +707,7 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
             elements: mesh.elements.len(),
             nodes: nodal.len(),
             element_size: mesh.element_size,
+            footprints: 0,
         };
         seconds.mesh += t.elapsed().as_secs_f64();
 
@@ -866,7 +868,7 @@ impl Report {
             )
         });
         let summary = format!(
-            "scene {}: {} polygons ({} faces read, {} degenerate dropped, {} non-planar split, {} non-convex triangulated, {} duplicate), {} elements, {} nodes\n\
+            "scene {}: {} polygons ({} faces read, {} degenerate dropped, {} non-planar split, {} non-convex triangulated, {} duplicate), {} elements, {} nodes{}\n\
              \x20 visibility    {} ({:.2} s)\n\
              \x20 form factors  {} pairs ({} cast no rays), {} rays, {} buried receivers, {:.2} s\n\
              \x20 solve         {}: {} iterations, residual {:.2e}, energy imbalance {:.1e}, {:.2} s\n\
@@ -882,6 +884,10 @@ impl Report {
             self.input.duplicate_faces,
             self.mesh.elements,
             self.mesh.nodes,
+            match self.mesh.footprints {
+                0 => String::new(),
+                n => format!(", {n} contact footprints cut out"),
+            },
             self.visibility_backend,
             t.visibility,
             ff.pairs,

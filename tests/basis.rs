@@ -223,14 +223,13 @@ fn bilinear_matches_the_reference_probes_on_the_cornell_box() {
     let averaged = score(Basis::Constant, reconstruct::Method::Average);
     let gathered = score(Basis::Constant, reconstruct::Method::Gather);
     // Measured at 1000 elements: bilinear 3.78 % at the nodes, 3.21 % gathered from its
-    // field; constant elements 3.05 % gathered, 9.44 % averaged. The nodal values need no
-    // gather to beat averaging; gathered, both bases are second order in the sources.
-    assert!(nodal < averaged / 2.0, "{nodal} vs {averaged}");
+    // field; constant elements, meshed less the blocks' footprints (which bilinear ones are
+    // not: their pieces' nodes would not meet), 2.06 % gathered and 6.52 % averaged. The
+    // nodal values need no gather to beat averaging.
+    assert!(nodal < 0.045, "{nodal}");
+    assert!(nodal < 0.75 * averaged, "{nodal} vs {averaged}");
     assert!(bilinear < 0.9 * nodal, "{bilinear} vs {nodal}");
-    assert!(
-        (bilinear - gathered).abs() < 0.01,
-        "{bilinear} vs {gathered}"
-    );
+    assert!(gathered < 0.8 * bilinear, "{gathered} vs {bilinear}");
 }
 
 #[test]

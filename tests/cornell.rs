@@ -191,7 +191,7 @@ fn non_convergence_is_reported() {
 }
 
 #[test]
-fn default_preset_export_scores_within_three_percent() {
+fn default_preset_export_scores_within_one_and_a_half_percent() {
     let scene = cornell_box();
     let out = run(&scene, &Settings::preset(Quality::Default));
     let dir = tempfile::tempdir().unwrap();
@@ -202,8 +202,10 @@ fn default_preset_export_scores_within_three_percent() {
     let score = evaluate::score(&lit, &probes, Matching::default());
     assert_eq!(score.unmatched, 0);
     assert_eq!(score.overall.n, 370);
+    // Measured 1.23 %; with the floor meshed whole under the blocks (elements straddling
+    // the contact lines) 1.83 %.
     assert!(
-        score.overall.rel_rms <= 0.03,
+        score.overall.rel_rms <= 0.015,
         "probe relative RMS {:.4}",
         score.overall.rel_rms
     );

@@ -286,10 +286,18 @@ fn exported_glb_reads_back_as_the_same_geometry() {
     let back = builder.build().unwrap();
     assert_eq!(back.report.degenerate_dropped, 0);
     assert_eq!(back.polygons.len(), out.lit.triangles.len() + 1);
+    // The lit mesh is the scene less the blocks' footprints on the floor.
+    let p = &out.lit.positions;
+    let lit: f64 = out
+        .lit
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| p[i as usize].as_dvec3());
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .sum();
     let area = back.total_area() - 0.5e-4;
-    assert!(
-        relative(area, scene.total_area()) < 1e-5,
-        "{area} vs {}",
-        scene.total_area()
-    );
+    assert!(relative(area, lit) < 1e-5, "{area} vs {lit}");
+    assert!(lit < scene.total_area() - 0.05, "{lit}");
 }

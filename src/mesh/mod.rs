@@ -14,6 +14,7 @@
 //! constrains them to it.
 
 pub mod basis;
+pub mod contact;
 pub mod hierarchy;
 
 use crate::scene::{MaterialId, Polygon, Scene, SurfaceId};
@@ -118,12 +119,23 @@ pub struct MeshReport {
     pub nodes: usize,
     /// Target edge length used, m.
     pub element_size: f64,
+    /// Footprints of solids cut out of the polygons they stand on ([`contact`]).
+    pub footprints: usize,
 }
 
 /// The element edge length a resolution gives on a scene, and how many elements meshing
 /// at it makes (at most: elements of zero area are left out): what [`mesh`] would build,
 /// known before anything is allocated.
 pub fn plan(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshError> {
+    plan_pieces(scene, &contact::pieces(scene).0, resolution)
+}
+
+/// [`plan`] for the polygons as [`contact::pieces`] cuts them.
+fn plan_pieces(
+    scene: &Scene,
+    pieces: &[(u32, Polygon)],
+    resolution: Resolution,
+) -> Result<(f64, usize), MeshError> {
     let h = match resolution {
         Resolution::ElementSize(h) if h.is_finite() && h > 0.0 => h,
         Resolution::ElementSize(h) => {
@@ -136,9 +148,9 @@ pub fn plan(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshE
                 "element count must be positive".into(),
             ))
         }
-        Resolution::ElementCount(n) => size_for_count(scene, n),
+        Resolution::ElementCount(n) => size_for_count(scene, pieces, n),
     };
-    let count = count_elements(scene, h);
+    let count = count_elements(pieces, h);
     if count > u32::MAX as usize / 4 {
         return Err(MeshError::Resolution(format!(
             "element size {h} m gives {count} elements, too many"
@@ -147,12 +159,31 @@ pub fn plan(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshE
     Ok((h, count))
 }
 
-/// Meshes a scene at the given resolution.
+/// Meshes a scene at the given resolution, each polygon less the footprints of the solids
+/// that stand on it ([`contact`]).
 pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
-    let (h, _) = plan(scene, resolution)?;
+    let (pieces, footprints) = contact::pieces(scene);
+    mesh_pieces(scene, &pieces, footprints, resolution)
+}
+
+/// Meshes a scene at the given resolution, every polygon whole: for bases whose nodes must
+/// meet across the polygons of a surface, which the grids of a cut polygon's pieces do not
+/// (their borders would be seams).
+pub fn mesh_whole(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
+    let pieces: Vec<(u32, Polygon)> = (0..).zip(scene.polygons.iter().cloned()).collect();
+    mesh_pieces(scene, &pieces, 0, resolution)
+}
+
+fn mesh_pieces(
+    scene: &Scene,
+    pieces: &[(u32, Polygon)],
+    footprints: usize,
+    resolution: Resolution,
+) -> Result<(Mesh, MeshReport), MeshError> {
+    let (h, _) = plan_pieces(scene, pieces, resolution)?;
     let mut builder = Builder::default();
-    for (index, polygon) in scene.polygons.iter().enumerate() {
-        builder.polygon(index as u32, polygon, h);
+    for (index, polygon) in pieces {
+        builder.polygon(*index, polygon, h);
     }
     let mesh = Mesh {
         nodes: builder.nodes,
@@ -164,6 +195,7 @@ pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport),
         elements: mesh.elements.len(),
         nodes: mesh.nodes.len(),
         element_size: h,
+        footprints,
     };
     Ok((mesh, report))
 }
@@ -188,29 +220,28 @@ fn divisions(p: &Polygon, h: f64) -> Vec<(usize, usize)> {
         .collect()
 }
 
-fn count_elements(scene: &Scene, h: f64) -> usize {
-    scene
-        .polygons
+fn count_elements(pieces: &[(u32, Polygon)], h: f64) -> usize {
+    pieces
         .iter()
-        .flat_map(|p| divisions(p, h))
+        .flat_map(|(_, p)| divisions(p, h))
         .map(|(a, b)| if b == 0 { a * a } else { a * b })
         .sum()
 }
 
 /// Edge length whose element count is closest to `target` (bisection; the count is monotone).
-fn size_for_count(scene: &Scene, target: usize) -> f64 {
+fn size_for_count(scene: &Scene, pieces: &[(u32, Polygon)], target: usize) -> f64 {
     let diagonal = scene.diagonal() as f64;
     let (mut lo, mut hi) = (diagonal * 1e-6, diagonal * 2.0);
     for _ in 0..60 {
         let mid = (lo * hi).sqrt();
-        if count_elements(scene, mid) > target {
+        if count_elements(pieces, mid) > target {
             lo = mid;
         } else {
             hi = mid;
         }
     }
     // `hi` gives at most `target`; take `lo` if it is closer.
-    let (c_lo, c_hi) = (count_elements(scene, lo), count_elements(scene, hi));
+    let (c_lo, c_hi) = (count_elements(pieces, lo), count_elements(pieces, hi));
     if c_lo.abs_diff(target) < c_hi.abs_diff(target) {
         lo
     } else {
@@ -672,8 +703,9 @@ mod tests {
         assert_eq!(cell_of.len(), display.elements.len());
         let rel = (display.total_area() - mesh.total_area()).abs() / mesh.total_area();
         assert!(rel < 1e-5, "{rel}");
-        // Uniformly split, no cell takes a neighbour's midpoint: the cells are the elements.
-        assert_eq!(display.elements.len(), cells.len());
+        // Only where polygons of one surface meet out of step (the floor's pieces around the
+        // blocks) does a cell take a neighbour's points and become a fan.
+        assert!(display.elements.len() >= cells.len());
         let longest = |m: &Mesh| {
             m.elements
                 .iter()
@@ -692,7 +724,13 @@ mod tests {
         let scene = cornell_box();
         let (mesh, report) = mesh(&scene, Resolution::ElementSize(0.05)).unwrap();
         assert_eq!(report.elements, mesh.elements.len());
-        let rel = (mesh.total_area() - scene.total_area()).abs() / scene.total_area();
+        // The polygons less the blocks' footprints on the floor (0.055 m^2).
+        assert_eq!(report.footprints, 2);
+        let (pieces, _) = contact::pieces(&scene);
+        let kept: f64 = pieces.iter().map(|(_, p)| p.area() as f64).sum();
+        let covered = scene.total_area() - kept;
+        assert!((covered - 0.0553).abs() < 1e-3, "{covered}");
+        let rel = (mesh.total_area() - kept).abs() / kept;
         assert!(rel < 1e-5, "area mismatch {rel}");
         for e in &mesh.elements {
             let (p, n) = mesh.corner_positions(e);

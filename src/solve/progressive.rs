@@ -28,21 +28,12 @@ pub(super) fn shoot(
     let max_shots = settings.max_iterations.saturating_mul(n.max(1));
     let check_every = (n / CHECK_EVERY_FRACTION).max(1);
     let ff = system.form_factors;
-    progress.start(Stage::Solve, 0);
-    for shot in 1..=max_shots {
-        // Pick the largest unshot power.
-        let (mut j, mut best) = (0, -1.0);
-        for k in 0..n {
-            let p = system.area[k] * (unshot[0][k] + unshot[1][k] + unshot[2][k]);
-            if p > best {
-                (j, best) = (k, p);
-            }
-        }
+    // Distributes element j's unshot radiosity to every receiver i through column j.
+    let shoot_one = |j: usize, b: &mut Channels, unshot: &mut Channels| {
         let shooting = [unshot[0][j], unshot[1][j], unshot[2][j]];
         for c in 0..3 {
             unshot[c][j] = 0.0;
         }
-        // Distribute to every receiver i through column j.
         for i in 0..n {
             let f = ff.get(i, j) as f64;
             if f == 0.0 {
@@ -54,7 +45,25 @@ pub(super) fn shoot(
                 unshot[c][i] += d;
             }
         }
+    };
+    // Buried elements count no area, so they hold no power to pick them by; they are shot
+    // before each check instead, or their unshot radiosity would stay in the residual.
+    let buried: Vec<usize> = (0..n).filter(|&k| system.area[k] <= 0.0).collect();
+    progress.start(Stage::Solve, 0);
+    for shot in 1..=max_shots {
+        // Pick the largest unshot power.
+        let (mut j, mut best) = (0, -1.0);
+        for k in 0..n {
+            let p = system.area[k] * (unshot[0][k] + unshot[1][k] + unshot[2][k]);
+            if p > best {
+                (j, best) = (k, p);
+            }
+        }
+        shoot_one(j, &mut b, &mut unshot);
         if shot % check_every == 0 {
+            for &k in &buried {
+                shoot_one(k, &mut b, &mut unshot);
+            }
             let estimate = norm(&unshot) / norm(&b).max(f64::MIN_POSITIVE);
             history.push(estimate);
             progress.advance(Stage::Solve, shot as u64);

@@ -94,6 +94,37 @@ fn residuals_fall_below_tolerance_and_solvers_agree() {
 }
 
 #[test]
+fn progressive_shooting_settles_elements_without_area() {
+    // A buried element counts no area, so it never has the largest unshot power; it still
+    // gathers, and must still reach its radiosity for the residual to fall.
+    let (f, reflectance, emission, mut area) = system(40, 0.9, 0.8, 7);
+    area[5] = 0.0;
+    area[17] = 0.0;
+    let sys = System {
+        form_factors: &f,
+        reflectance,
+        emission,
+        area,
+    };
+    let run = |method| {
+        let settings = SolverSettings {
+            method,
+            tolerance: 1e-10,
+            max_iterations: 100_000,
+        };
+        solve(&sys, &settings, &Progress::none()).unwrap()
+    };
+    let (direct, shot) = (run(Method::Direct), run(Method::Progressive));
+    assert!(shot.report.residual < 1e-10, "{}", shot.report.residual);
+    for k in [5, 17] {
+        for c in 0..3 {
+            let (a, b) = (shot.radiosity[k][c], direct.radiosity[k][c]);
+            assert!((a - b).abs() <= 1e-8 * b.abs().max(1e-3), "{k}: {a} vs {b}");
+        }
+    }
+}
+
+#[test]
 fn residual_history_decreases_for_jacobi() {
     let s = &solve_all(80, 1.0, 0.7)[1];
     let h = &s.report.residual_history;
