@@ -476,7 +476,7 @@ fn run_hierarchical(
     let mut seconds = StageTimes::default();
     // Refuse before allocating what would not fit, the display mesh included.
     let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
-    let (h, planned) = mesh::plan(scene, settings.resolution)?;
+    let (h, planned) = mesh::plan_whole(scene, settings.resolution)?;
     let estimated_bytes = estimate_hierarchical_bytes(scene, planned);
     if estimated_bytes > limit {
         return Err(MemoryError {

@@ -127,13 +127,23 @@ pub struct MeshReport {
 /// at it makes (at most: elements of zero area are left out): what [`mesh`] would build,
 /// known before anything is allocated.
 pub fn plan(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshError> {
-    plan_pieces(scene, &contact::pieces(scene).0, resolution)
+    let (pieces, _) = contact::pieces(scene);
+    let polygons: Vec<&Polygon> = pieces.iter().map(|(_, p)| p).collect();
+    plan_polygons(scene, &polygons, resolution)
 }
 
-/// [`plan`] for the polygons as [`contact::pieces`] cuts them.
-fn plan_pieces(
+/// [`plan`] for the polygons whole: what [`mesh_whole`] would build. Finding footprints
+/// takes seconds on scenes of 100k polygons, which the hierarchy (its quadtrees are on the
+/// whole polygons) does not need.
+pub fn plan_whole(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshError> {
+    let whole: Vec<&Polygon> = scene.polygons.iter().collect();
+    plan_polygons(scene, &whole, resolution)
+}
+
+/// [`plan`] for the given polygons (a scene's, or its pieces).
+fn plan_polygons(
     scene: &Scene,
-    pieces: &[(u32, Polygon)],
+    polygons: &[&Polygon],
     resolution: Resolution,
 ) -> Result<(f64, usize), MeshError> {
     let h = match resolution {
@@ -148,9 +158,9 @@ fn plan_pieces(
                 "element count must be positive".into(),
             ))
         }
-        Resolution::ElementCount(n) => size_for_count(scene, pieces, n),
+        Resolution::ElementCount(n) => size_for_count(scene, polygons, n),
     };
-    let count = count_elements(pieces, h);
+    let count = count_elements(polygons, h);
     if count > u32::MAX as usize / 4 {
         return Err(MeshError::Resolution(format!(
             "element size {h} m gives {count} elements, too many"
@@ -180,7 +190,8 @@ fn mesh_pieces(
     footprints: usize,
     resolution: Resolution,
 ) -> Result<(Mesh, MeshReport), MeshError> {
-    let (h, _) = plan_pieces(scene, pieces, resolution)?;
+    let polygons: Vec<&Polygon> = pieces.iter().map(|(_, p)| p).collect();
+    let (h, _) = plan_polygons(scene, &polygons, resolution)?;
     let mut builder = Builder::default();
     for (index, polygon) in pieces {
         builder.polygon(*index, polygon, h);
@@ -220,28 +231,28 @@ fn divisions(p: &Polygon, h: f64) -> Vec<(usize, usize)> {
         .collect()
 }
 
-fn count_elements(pieces: &[(u32, Polygon)], h: f64) -> usize {
-    pieces
+fn count_elements(polygons: &[&Polygon], h: f64) -> usize {
+    polygons
         .iter()
-        .flat_map(|(_, p)| divisions(p, h))
+        .flat_map(|p| divisions(p, h))
         .map(|(a, b)| if b == 0 { a * a } else { a * b })
         .sum()
 }
 
 /// Edge length whose element count is closest to `target` (bisection; the count is monotone).
-fn size_for_count(scene: &Scene, pieces: &[(u32, Polygon)], target: usize) -> f64 {
+fn size_for_count(scene: &Scene, polygons: &[&Polygon], target: usize) -> f64 {
     let diagonal = scene.diagonal() as f64;
     let (mut lo, mut hi) = (diagonal * 1e-6, diagonal * 2.0);
     for _ in 0..60 {
         let mid = (lo * hi).sqrt();
-        if count_elements(pieces, mid) > target {
+        if count_elements(polygons, mid) > target {
             lo = mid;
         } else {
             hi = mid;
         }
     }
     // `hi` gives at most `target`; take `lo` if it is closer.
-    let (c_lo, c_hi) = (count_elements(pieces, lo), count_elements(pieces, hi));
+    let (c_lo, c_hi) = (count_elements(polygons, lo), count_elements(polygons, hi));
     if c_lo.abs_diff(target) < c_hi.abs_diff(target) {
         lo
     } else {
