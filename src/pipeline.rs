@@ -476,7 +476,7 @@ fn run_hierarchical(
     let mut seconds = StageTimes::default();
     // Refuse before allocating what would not fit, the display mesh included.
     let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
-    let (h, planned) = mesh::plan_whole(scene, settings.resolution)?;
+    let (h, planned) = mesh::Domain::whole(scene).plan(settings.resolution)?;
     let estimated_bytes = estimate_hierarchical_bytes(scene, planned);
     if estimated_bytes > limit {
         return Err(MemoryError {
@@ -581,12 +581,13 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
 
     // Refuse before allocating what would not fit: the matrix, before even the mesh.
     let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
-    let (h, planned) = mesh::plan(scene, settings.resolution)?;
+    let domain = mesh::Domain::cut(scene);
+    let (h, planned) = domain.plan(settings.resolution)?;
     check_memory(planned, settings.solver.method, limit)?;
 
     // Mesh.
     let t = Instant::now();
-    let (mesh, mesh_report) = mesh::mesh(scene, Resolution::ElementSize(h))?;
+    let (mesh, mesh_report) = domain.mesh(Resolution::ElementSize(h))?;
     seconds.mesh = t.elapsed().as_secs_f64();
     let estimated_bytes = check_memory(mesh.elements.len(), settings.solver.method, limit)?;
 
@@ -628,7 +629,9 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
             let display = if k == 1 {
                 mesh.clone()
             } else {
-                mesh::mesh(scene, Resolution::ElementSize(mesh.element_size / k as f64))?.0
+                domain
+                    .mesh(Resolution::ElementSize(mesh.element_size / k as f64))?
+                    .0
             };
             let context = TransferContext {
                 shadow_rays: settings.reconstruct.shadow_rays,
@@ -686,7 +689,7 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
     let mut seconds = StageTimes::default();
     let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
     let t = Instant::now();
-    let (mut mesh, _) = mesh::mesh_whole(scene, settings.resolution)?;
+    let (mut mesh, _) = mesh::Domain::whole(scene).mesh(settings.resolution)?;
     seconds.mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();

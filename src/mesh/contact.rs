@@ -20,6 +20,7 @@
 //! a floor's border), loops that are not convex or whose edges face inward are left alone:
 //! the buried-receiver rule of the form factors still covers them.
 
+use crate::scene::triangulate::is_convex;
 use crate::scene::{Polygon, Scene};
 use glam::{DVec2, DVec3, Vec3};
 use std::collections::HashMap;
@@ -287,15 +288,6 @@ fn loops(frame: &Frame, edges: &[ContactEdge], eps: f64) -> Vec<Vec<DVec2>> {
 fn area(p: &[DVec2]) -> f64 {
     let n = p.len();
     0.5 * (0..n).map(|i| p[i].perp_dot(p[(i + 1) % n])).sum::<f64>()
-}
-
-/// Whether a counter-clockwise loop turns left (or goes straight) at every corner.
-fn is_convex(p: &[DVec2], eps: f64) -> bool {
-    let n = p.len();
-    (0..n).all(|i| {
-        let (a, b, c) = (p[i], p[(i + 1) % n], p[(i + 2) % n]);
-        (b - a).perp_dot(c - b) >= -eps * (b - a).length().max((c - b).length())
-    })
 }
 
 /// The part of a convex polygon on the left of the line through `a` and `b`

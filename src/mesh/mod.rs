@@ -19,6 +19,7 @@ pub mod hierarchy;
 
 use crate::scene::{MaterialId, Polygon, Scene, SurfaceId};
 use glam::{DVec3, Vec3};
+use std::borrow::Cow;
 use std::collections::HashMap;
 
 /// Index of an element in [`Mesh::elements`].
@@ -123,92 +124,103 @@ pub struct MeshReport {
     pub footprints: usize,
 }
 
-/// The element edge length a resolution gives on a scene, and how many elements meshing
-/// at it makes (at most: elements of zero area are left out): what [`mesh`] would build,
-/// known before anything is allocated.
-pub fn plan(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshError> {
-    let (pieces, _) = contact::pieces(scene);
-    let polygons: Vec<&Polygon> = pieces.iter().map(|(_, p)| p).collect();
-    plan_polygons(scene, &polygons, resolution)
-}
-
-/// [`plan`] for the polygons whole: what [`mesh_whole`] would build. Finding footprints
-/// takes seconds on scenes of 100k polygons, which the hierarchy (its quadtrees are on the
-/// whole polygons) does not need.
-pub fn plan_whole(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshError> {
-    let whole: Vec<&Polygon> = scene.polygons.iter().collect();
-    plan_polygons(scene, &whole, resolution)
-}
-
-/// [`plan`] for the given polygons (a scene's, or its pieces).
-fn plan_polygons(
-    scene: &Scene,
-    polygons: &[&Polygon],
-    resolution: Resolution,
-) -> Result<(f64, usize), MeshError> {
-    let h = match resolution {
-        Resolution::ElementSize(h) if h.is_finite() && h > 0.0 => h,
-        Resolution::ElementSize(h) => {
-            return Err(MeshError::Resolution(format!(
-                "element size {h} m must be positive"
-            )))
-        }
-        Resolution::ElementCount(0) => {
-            return Err(MeshError::Resolution(
-                "element count must be positive".into(),
-            ))
-        }
-        Resolution::ElementCount(n) => size_for_count(scene, polygons, n),
-    };
-    let count = count_elements(polygons, h);
-    if count > u32::MAX as usize / 4 {
-        return Err(MeshError::Resolution(format!(
-            "element size {h} m gives {count} elements, too many"
-        )));
-    }
-    Ok((h, count))
-}
-
-/// Meshes a scene at the given resolution, each polygon less the footprints of the solids
-/// that stand on it ([`contact`]).
-pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
-    let (pieces, footprints) = contact::pieces(scene);
-    mesh_pieces(scene, &pieces, footprints, resolution)
-}
-
-/// Meshes a scene at the given resolution, every polygon whole: for bases whose nodes must
-/// meet across the polygons of a surface, which the grids of a cut polygon's pieces do not
-/// (their borders would be seams).
-pub fn mesh_whole(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
-    let pieces: Vec<(u32, Polygon)> = (0..).zip(scene.polygons.iter().cloned()).collect();
-    mesh_pieces(scene, &pieces, 0, resolution)
-}
-
-fn mesh_pieces(
-    scene: &Scene,
-    pieces: &[(u32, Polygon)],
+/// What is meshed: the scene's polygons whole, or less the footprints of the solids that
+/// stand on them ([`contact`]), each piece keeping its polygon's index.
+pub struct Domain<'a> {
+    scene: &'a Scene,
+    pieces: Vec<(u32, Cow<'a, Polygon>)>,
     footprints: usize,
-    resolution: Resolution,
-) -> Result<(Mesh, MeshReport), MeshError> {
-    let polygons: Vec<&Polygon> = pieces.iter().map(|(_, p)| p).collect();
-    let (h, _) = plan_polygons(scene, &polygons, resolution)?;
-    let mut builder = Builder::default();
-    for (index, polygon) in pieces {
-        builder.polygon(*index, polygon, h);
+}
+
+impl<'a> Domain<'a> {
+    /// The polygons less the footprints on them: elements end on contact lines. For constant
+    /// elements (the pieces are gridded independently, so their nodes do not meet).
+    pub fn cut(scene: &'a Scene) -> Self {
+        let (pieces, footprints) = contact::pieces(scene);
+        let pieces = pieces
+            .into_iter()
+            .map(|(i, p)| (i, Cow::Owned(p)))
+            .collect();
+        Domain {
+            scene,
+            pieces,
+            footprints,
+        }
     }
-    let mesh = Mesh {
-        nodes: builder.nodes,
-        node_surface: builder.node_surface,
-        elements: builder.elements,
-        element_size: h,
-    };
-    let report = MeshReport {
-        elements: mesh.elements.len(),
-        nodes: mesh.nodes.len(),
-        element_size: h,
-        footprints,
-    };
-    Ok((mesh, report))
+
+    /// The polygons whole: for bases whose nodes must meet across the polygons of a surface,
+    /// and for the hierarchy, whose quadtrees are on the whole polygons (finding footprints
+    /// takes seconds on scenes of 100k polygons).
+    pub fn whole(scene: &'a Scene) -> Self {
+        let pieces = (0..)
+            .zip(scene.polygons.iter().map(Cow::Borrowed))
+            .collect();
+        Domain {
+            scene,
+            pieces,
+            footprints: 0,
+        }
+    }
+
+    /// The element edge length a resolution gives, and how many elements meshing at it
+    /// makes (at most: elements of zero area are left out): what [`Domain::mesh`] would
+    /// build, known before anything is allocated.
+    pub fn plan(&self, resolution: Resolution) -> Result<(f64, usize), MeshError> {
+        let polygons: Vec<&Polygon> = self.pieces.iter().map(|(_, p)| p.as_ref()).collect();
+        let h = match resolution {
+            Resolution::ElementSize(h) if h.is_finite() && h > 0.0 => h,
+            Resolution::ElementSize(h) => {
+                return Err(MeshError::Resolution(format!(
+                    "element size {h} m must be positive"
+                )))
+            }
+            Resolution::ElementCount(0) => {
+                return Err(MeshError::Resolution(
+                    "element count must be positive".into(),
+                ))
+            }
+            Resolution::ElementCount(n) => size_for_count(self.scene, &polygons, n),
+        };
+        let count = count_elements(&polygons, h);
+        if count > u32::MAX as usize / 4 {
+            return Err(MeshError::Resolution(format!(
+                "element size {h} m gives {count} elements, too many"
+            )));
+        }
+        Ok((h, count))
+    }
+
+    /// Meshes the domain at the given resolution.
+    pub fn mesh(&self, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
+        let (h, _) = self.plan(resolution)?;
+        let mut builder = Builder::default();
+        for (index, polygon) in &self.pieces {
+            builder.polygon(*index, polygon, h);
+        }
+        let mesh = Mesh {
+            nodes: builder.nodes,
+            node_surface: builder.node_surface,
+            elements: builder.elements,
+            element_size: h,
+        };
+        let report = MeshReport {
+            elements: mesh.elements.len(),
+            nodes: mesh.nodes.len(),
+            element_size: h,
+            footprints: self.footprints,
+        };
+        Ok((mesh, report))
+    }
+}
+
+/// [`Domain::plan`] of the scene's polygons less their footprints.
+pub fn plan(scene: &Scene, resolution: Resolution) -> Result<(f64, usize), MeshError> {
+    Domain::cut(scene).plan(resolution)
+}
+
+/// [`Domain::mesh`] of the scene's polygons less their footprints.
+pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport), MeshError> {
+    Domain::cut(scene).mesh(resolution)
 }
 
 /// Grid divisions of a polygon: quads `(nu, nv)`, triangles and fans `(n, 0)`.

@@ -25,7 +25,7 @@ mod builtin;
 mod clean;
 pub mod generate;
 mod surfaces;
-mod triangulate;
+pub(crate) mod triangulate;
 
 pub use builtin::{builtin, builtin_names, cornell_box};
 pub use clean::LENGTH_TOLERANCE;

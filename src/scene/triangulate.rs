@@ -52,7 +52,7 @@ fn side(a: DVec2, b: DVec2, c: DVec2) -> f64 {
 
 /// Whether a counter-clockwise polygon is convex: no corner turns right by more than `tol`
 /// and the edges turn once around.
-pub(super) fn is_convex(p: &[DVec2], tol: f64) -> bool {
+pub(crate) fn is_convex(p: &[DVec2], tol: f64) -> bool {
     let n = p.len();
     for i in 0..n {
         let (a, b, c) = (p[(i + n - 1) % n], p[i], p[(i + 1) % n]);
