@@ -66,25 +66,55 @@ pub struct PatchEstimate {
     pub spread: f64,
 }
 
+/// Where the kernel is averaged over a receiver: its centroid, then its corners each a
+/// hair inside (a corner on the source's plane, where a block stands on the floor, sees
+/// nothing of it, while every point just inside sees half the sky).
+fn receiver_points(h: &Hierarchy, r: NodeId) -> ([DVec3; 5], usize) {
+    let rn = h.node(r);
+    let (rc, rl) = rn.corners_f64();
+    let centre = rn.centre.as_dvec3();
+    let mut points = [centre; 5];
+    for (q, &p) in points[1..].iter_mut().zip(&rc[..rl]) {
+        *q = p + (centre - p) * 1e-2;
+    }
+    (points, rl + 1)
+}
+
+/// `F(x -> S)` at each receiver point; returns the factor (see [`PatchEstimate::factor`]).
+fn kernels(h: &Hierarchy, r: NodeId, s: NodeId, points: &[DVec3], out: &mut [f64; 5]) -> f64 {
+    let (rn, sn) = (h.node(r), h.node(s));
+    let (sc, sl) = sn.corners_f64();
+    let (rnorm, snorm) = (rn.normal.as_dvec3(), sn.normal.as_dvec3());
+    for (f, &p) in out.iter_mut().zip(points) {
+        *f = kernel::point_to_polygon(p, rnorm, &sc[..sl], snorm);
+    }
+    let corners = &out[1..points.len()];
+    0.5 * (out[0] + corners.iter().sum::<f64>() / corners.len() as f64)
+}
+
+/// The receiver-averaged factor of each of `sources` (see [`PatchEstimate::factor`]), the
+/// receiver's points placed once: what the links to a split source's children take.
+pub fn factors(h: &Hierarchy, r: NodeId, sources: impl Iterator<Item = NodeId>) -> Vec<f64> {
+    let (points, len) = receiver_points(h, r);
+    let mut values = [0.0; 5];
+    sources
+        .map(|s| kernels(h, r, s, &points[..len], &mut values))
+        .collect()
+}
+
 /// Kernel values between two patches (see [`PatchEstimate`]).
 pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
     let (rn, sn) = (h.node(r), h.node(s));
     let (rc, rl) = rn.corners_f64();
     let (sc, sl) = sn.corners_f64();
     let (rnorm, snorm) = (rn.normal.as_dvec3(), sn.normal.as_dvec3());
-    let factor = kernel::point_to_polygon(rn.centre.as_dvec3(), rnorm, &sc[..sl], snorm);
-
-    let (mut lo, mut hi, mut corners) = (factor, factor, 0.0);
     let centre = rn.centre.as_dvec3();
-    for &p in &rc[..rl] {
-        // A hair inside the corner: a corner on the source's plane (where a block stands on
-        // the floor) sees nothing of it, while every point just inside sees half the sky.
-        let p = p + (centre - p) * 1e-2;
-        let f = kernel::point_to_polygon(p, rnorm, &sc[..sl], snorm);
-        lo = lo.min(f);
-        hi = hi.max(f);
-        corners += f / rl as f64;
-    }
+    let (points, len) = receiver_points(h, r);
+    let mut values = [0.0; 5];
+    let factor = kernels(h, r, s, &points[..len], &mut values);
+    let values = &values[..len];
+    let mut lo = values.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut hi = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     // A source smaller than the receiver and within its reach may light a spot that neither
     // the centroid nor the corners see (a block face standing in the middle of a floor
     // patch): sample the receiver's point nearest to the source's front too.
@@ -96,7 +126,7 @@ pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
         hi = hi.max(f);
     }
     PatchEstimate {
-        factor: 0.5 * (factor + corners),
+        factor,
         spread: hi - lo,
     }
 }
@@ -364,5 +394,38 @@ mod tests {
                 e.factor
             );
         }
+    }
+
+    #[test]
+    fn a_split_sources_children_carry_its_factor_between() {
+        // A unit square facing up and a unit wall standing on its edge x = 0, facing +x: the
+        // kernel rises steeply toward the shared edge, where quadrature errors are largest.
+        let (mut b, m) = crate::scene::unit_square_builder();
+        b.face(
+            "wall",
+            vec![
+                Vec3::new(0.0, 0.0, 0.0),
+                Vec3::new(0.0, 1.0, 0.0),
+                Vec3::new(0.0, 1.0, 1.0),
+                Vec3::new(0.0, 0.0, 1.0),
+            ],
+            m,
+        );
+        let scene = b.build().unwrap();
+        let mut h = Hierarchy::new(&scene);
+        let (floor, wall) = (0, 1);
+        assert!(h.node(floor).normal.z > 0.99 && h.node(wall).normal.x > 0.99);
+        let whole = patch_estimate(&h, floor, wall).factor;
+        let first = h.subdivide(wall);
+        let parts = factors(&h, floor, first..first + 4);
+        // The kernel is additive over the source and the receiver's points are the same, so
+        // the children's factors add up to the whole's (perpendicular squares: 0.20004).
+        let sum: f64 = parts.iter().sum();
+        assert!((sum - whole).abs() < 1e-9 * whole, "{sum} vs {whole}");
+        assert!((whole - 0.20004).abs() < 0.03, "{whole}");
+        // The two children along the shared edge take most of it.
+        let mut sorted = parts.clone();
+        sorted.sort_by(f64::total_cmp);
+        assert!(sorted[2] + sorted[3] > 0.6 * sum, "{parts:?}");
     }
 }

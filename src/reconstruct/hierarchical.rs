@@ -74,8 +74,13 @@ pub fn radiosity_at(
     };
     let (mut id, mut root) = (leaf, leaf);
     while id != NO_NODE && h.node(id).is_patch() {
-        for l in solution.links_of(id) {
-            gather.link(l);
+        let links = solution.links_of(id);
+        let mut k = 0;
+        while k < links.len() {
+            k += gather.siblings(&links[k..]).unwrap_or_else(|| {
+                gather.link(&links[k]);
+                1
+            });
         }
         root = id;
         id = h.node(id).parent;
@@ -124,6 +129,32 @@ impl Gather<'_> {
         for k in 0..3 {
             self.irradiance[k] += f * i[k];
         }
+    }
+
+    /// Adds the four links that start `links` as one, from their sources' parent, when they
+    /// run to all four children of one patch with one visibility (as the solver leaves the
+    /// links of a split source) and that parent is far enough from the point to be taken
+    /// whole; returns how many links it used.
+    fn siblings(&mut self, links: &[Link]) -> Option<usize> {
+        let h = &self.solution.hierarchy;
+        let [a, b, c, d, ..] = links else {
+            return None;
+        };
+        let parent = h.node(a.source).parent;
+        if parent == NO_NODE || !h.node(parent).is_patch() {
+            return None;
+        }
+        let p = h.node(parent);
+        let same = [b, c, d]
+            .iter()
+            .enumerate()
+            .all(|(i, l)| l.source == a.source + 1 + i as u32 && l.visibility == a.visibility);
+        let far = self.point.x.distance(p.centre.as_dvec3()) >= NEAR * p.radius as f64;
+        if !(a.source == p.children && same && far) || a.visibility.is_nan() {
+            return None;
+        }
+        self.patch(parent, a.visibility);
+        Some(4)
     }
 
     /// Adds the irradiance from patch `id`, seen with link visibility `v`. A source close

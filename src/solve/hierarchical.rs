@@ -21,7 +21,10 @@
 //!   bounding spheres.
 //!
 //! Refinement depends on B, so passes alternate: refine with the current B, solve, and
-//! refine again until hardly any link changes.
+//! refine again until hardly any link changes. The final sweeps then gather each link
+//! between patches from its source's children where the source is split:
+//! `F_RS B_S -> sum_k F_RS_k B_k`, the same geometry with the light taken from where it
+//! leaves the source.
 
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
 use crate::form_factor::link::{self, Link, UNKNOWN};
@@ -43,6 +46,10 @@ const MAX_DEPTH: u8 = 20;
 /// changes last are links near the threshold flipping as B settles, at no measurable gain
 /// (`room-10k`: the same probe error, 18 % less time than refining until nothing changes).
 const SETTLED: f64 = 0.01;
+
+/// How far, relative to its radiosity, a split source's children may differ from it and
+/// still be gathered from as one.
+const UNIFORM: f64 = 1e-2;
 
 /// How close two successive ratios of change must be, relatively, for the solver to
 /// extrapolate.
@@ -521,6 +528,57 @@ impl<'a> Solver<'a> {
         }
     }
 
+    /// Replaces every link between patches whose source is split by links to the source's
+    /// children, with the same visibility: `F(R -> S) B_S` becomes `sum_k F(R -> S_k) B_k`
+    /// (the kernel is additive over the source, so the geometry is unchanged). The source's
+    /// average hides how its radiosity varies, and the part of it nearest the receiver is
+    /// often the part the receiver itself lights (a wall by the ceiling, a floor by a
+    /// block), so gathering from the average loses light at every bounce. The refinement
+    /// judges this variation from the children at a few points; taking them anyway, once
+    /// the links are settled, costs twenty kernels a link and no rays. Sources with a buried
+    /// child stay whole (the link's visibility already counts the covered part as unseen), and
+    /// so do sources whose children are all within [`UNIFORM`] of them. The children's links
+    /// keep their parent's visibility and spread.
+    fn gather_from_children(&self, links: Vec<Link>) -> Vec<Link> {
+        let mut out = Vec::with_capacity(links.len() * 2);
+        for l in links {
+            let (rn, sn) = (self.h.node(l.receiver), self.h.node(l.source));
+            let split = rn.is_patch()
+                && sn.is_patch()
+                && !sn.is_leaf()
+                && !l.visibility.is_nan()
+                && self
+                    .h
+                    .children(l.source)
+                    .all(|k| self.visible[k as usize] > 0.0)
+                && self.children_differ(l.source);
+            if !split {
+                out.push(l);
+                continue;
+            }
+            let factors = link::factors(&self.h, l.receiver, self.h.children(l.source));
+            for (k, f) in self.h.children(l.source).zip(factors) {
+                out.push(Link {
+                    source: k,
+                    factor: f as f32,
+                    ..l
+                });
+            }
+        }
+        out
+    }
+
+    /// Whether some child of `s` differs from it by more than [`UNIFORM`] of its radiosity,
+    /// so that gathering from the children could change what a link carries.
+    fn children_differ(&self, s: NodeId) -> bool {
+        let whole = self.b[s as usize];
+        let level = UNIFORM * max3(whole);
+        self.h.children(s).any(|k| {
+            let b = self.b[k as usize];
+            (0..3).any(|c| (b[c] - whole[c]).abs() > level)
+        })
+    }
+
     /// Irradiance over every link from the current radiosity: `gathered` for patches,
     /// `binned` for clusters.
     fn gather(&mut self, links: &[Link]) {
@@ -867,6 +925,9 @@ pub fn solve(
             break;
         }
     }
+    let t = Instant::now();
+    links = s.gather_from_children(links);
+    refine_seconds += t.elapsed().as_secs_f64();
     // Sorted by receiver (as the solution keeps them), the final sweeps write the
     // irradiance in order.
     links.sort_unstable_by_key(|l| (l.receiver, l.source));
