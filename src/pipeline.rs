@@ -512,7 +512,7 @@ fn run_hierarchical(
         elements: display.elements.len(),
         nodes: display.nodes.len(),
         element_size: h,
-        footprints: 0,
+        footprints: solved.report.footprints,
     };
     seconds.mesh = t.elapsed().as_secs_f64();
 
@@ -889,7 +889,7 @@ impl Report {
             self.mesh.nodes,
             match self.mesh.footprints {
                 0 => String::new(),
-                n => format!(", {n} contact footprints cut out"),
+                n => format!(", {n} contact footprints left out"),
             },
             self.visibility_backend,
             t.visibility,

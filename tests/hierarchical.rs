@@ -75,12 +75,13 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
         .map(|(x, y)| (y / x - 1.0).abs())
         .fold(0.0, f64::max);
     // Measured: the leaves' means agree within 16 % (lowest on the block faces, whose leaves
-    // along the floor come out dark); the gathered display scores 3.0 % on the probes
-    // against the dense solver's 1.2 % (4.0 % when links gathered from split sources'
-    // averages rather than their children).
+    // along the floor come out dark); the gathered display scores 2.3 % on the probes
+    // against the dense solver's 1.2 % (3.0 % when the blocks' footprints were not left out
+    // of the floor's leaves, 4.0 % when links also gathered from split sources' averages
+    // rather than their children).
     assert!(worst < 0.2, "surface means differ by {worst}");
     let score = evaluate::score(&hier.lit, &probes, Matching::default());
-    assert!(score.overall.rel_rms < 0.035, "{}", score.overall.rel_rms);
+    assert!(score.overall.rel_rms < 0.03, "{}", score.overall.rel_rms);
     let h = hier.report.hierarchy.as_ref().unwrap();
     assert!(h.leaves > 1000 && h.links > h.leaves, "{h:?}");
 }

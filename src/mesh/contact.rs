@@ -36,7 +36,7 @@ const MAX_LOOP_EDGES: usize = 256;
 /// solids stand on it, as the convex pieces of it that their footprints leave uncovered.
 /// Also returns the number of footprints cut out.
 pub fn pieces(scene: &Scene) -> (Vec<(u32, Polygon)>, usize) {
-    let contacts = contact_edges(scene);
+    let contacts = contact_edges(scene, 0.0);
     let mut out = Vec::with_capacity(scene.polygons.len());
     let mut cut = 0;
     for (index, polygon) in scene.polygons.iter().enumerate() {
@@ -65,10 +65,64 @@ pub fn pieces(scene: &Scene) -> (Vec<(u32, Polygon)>, usize) {
 /// away from the covered side.
 type ContactEdge = (DVec3, DVec3, DVec3);
 
-/// Contact edges per receiving polygon, found through a uniform grid over the polygons'
-/// bounding boxes (each edge is tested against the polygons whose boxes share a cell with
-/// its own).
-fn contact_edges(scene: &Scene) -> HashMap<u32, Vec<ContactEdge>> {
+/// The footprints on each polygon large enough to receive one, kept to tell how much of any
+/// part of it they cover.
+pub struct Footprints {
+    by_polygon: HashMap<u32, (Frame, Vec<Vec<DVec2>>)>,
+}
+
+impl Footprints {
+    /// Finds the footprints on the polygons of at least `min_area` m^2 (smaller ones are
+    /// left out of the search, which is what keeps it fast on scenes of many small
+    /// triangles: a sphere's triangles are never receivers of anything that matters).
+    pub fn find(scene: &Scene, min_area: f64) -> Footprints {
+        let eps = CONTACT_TOLERANCE * scene.diagonal() as f64;
+        let by_polygon = contact_edges(scene, min_area)
+            .into_iter()
+            .filter_map(|(p, edges)| {
+                let frame = Frame::of(&scene.polygons[p as usize]);
+                let loops = loops(&frame, &edges, eps);
+                (!loops.is_empty()).then_some((p, (frame, loops)))
+            })
+            .collect();
+        Footprints { by_polygon }
+    }
+
+    /// Number of footprints found.
+    pub fn count(&self) -> usize {
+        self.by_polygon.values().map(|(_, l)| l.len()).sum()
+    }
+
+    /// The fraction of the convex polygon `corners`, lying on input polygon `polygon`, that
+    /// footprints cover (footprints do not overlap).
+    pub fn covered(&self, polygon: u32, corners: &[Vec3]) -> f64 {
+        let Some((frame, loops)) = self.by_polygon.get(&polygon) else {
+            return 0.0;
+        };
+        let mut outline: Vec<DVec2> = corners
+            .iter()
+            .map(|c| frame.to_plane(c.as_dvec3()))
+            .collect();
+        let mut whole = area(&outline);
+        if whole < 0.0 {
+            outline.reverse();
+            whole = -whole;
+        }
+        if whole == 0.0 {
+            return 0.0;
+        }
+        let covered: f64 = loops
+            .iter()
+            .map(|f| area(&intersection(&outline, f)).max(0.0))
+            .sum();
+        (covered / whole).clamp(0.0, 1.0)
+    }
+}
+
+/// Contact edges per receiving polygon of at least `min_area` m^2, found through a uniform
+/// grid over the receivers' bounding boxes (each edge is tested against the receivers whose
+/// boxes share a cell with its own).
+fn contact_edges(scene: &Scene, min_area: f64) -> HashMap<u32, Vec<ContactEdge>> {
     let diagonal = scene.diagonal() as f64;
     let eps = CONTACT_TOLERANCE * diagonal;
     let (lo, _) = scene.bounds();
@@ -93,6 +147,9 @@ fn contact_edges(scene: &Scene) -> HashMap<u32, Vec<ContactEdge>> {
         .collect();
     let mut grid: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
     for (i, p) in scene.polygons.iter().enumerate() {
+        if (p.area() as f64) < min_area {
+            continue;
+        }
         let (a, b) = bounds(&mut p.vertices.iter().map(|v| v.as_dvec3()));
         for c in cells(a, b) {
             grid.entry(c).or_default().push(i as u32);
@@ -459,5 +516,49 @@ mod tests {
             };
             assert!(!inside(&short) && !inside(&tall), "{:?}", p.vertices);
         }
+    }
+
+    #[test]
+    fn footprints_tell_how_much_of_a_part_they_cover() {
+        let scene = cornell_box();
+        let floor = scene
+            .polygons
+            .iter()
+            .position(|p| scene.surfaces[p.surface as usize].name == "floor")
+            .unwrap() as u32;
+        let found = Footprints::find(&scene, 0.0);
+        assert_eq!(found.count(), 2);
+        // Receivers smaller than the floor (0.31 m^2) are not searched.
+        assert_eq!(Footprints::find(&scene, 0.5).count(), 0);
+        let whole = &scene.polygons[floor as usize].vertices;
+        let total = found.covered(floor, whole) * scene.polygons[floor as usize].area() as f64;
+        // The blocks' footprints, as in the test above: 0.0263 + 0.0290 m^2.
+        assert!((total - 0.055_274).abs() < 2e-5, "{total}");
+        // The floor's four quadrants cover the same between them.
+        let (lo, hi) = whole
+            .iter()
+            .fold((Vec3::MAX, Vec3::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+        let mid = 0.5 * (lo + hi);
+        let fraction = |x0: f32, x1: f32, z0: f32, z1: f32| {
+            let c = [
+                Vec3::new(x0, lo.y, z0),
+                Vec3::new(x1, lo.y, z0),
+                Vec3::new(x1, lo.y, z1),
+                Vec3::new(x0, lo.y, z1),
+            ];
+            found.covered(floor, &c)
+        };
+        let quadrant = |x0: f32, x1: f32, z0: f32, z1: f32| {
+            fraction(x0, x1, z0, z1) * ((x1 - x0) * (z1 - z0)) as f64
+        };
+        let parts = quadrant(lo.x, mid.x, lo.z, mid.z)
+            + quadrant(mid.x, hi.x, lo.z, mid.z)
+            + quadrant(lo.x, mid.x, mid.z, hi.z)
+            + quadrant(mid.x, hi.x, mid.z, hi.z);
+        assert!((parts - total).abs() < 1e-6, "{parts} vs {total}");
+        // A centimetre square under the short block is all covered, one in a corner not.
+        let (cx, cz) = (0.185, 0.169);
+        assert!(fraction(cx, cx + 0.01, cz, cz + 0.01) > 1.0 - 1e-9);
+        assert_eq!(fraction(lo.x, lo.x + 0.01, lo.z, lo.z + 0.01), 0.0);
     }
 }

@@ -20,6 +20,10 @@
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
 //!   bounding spheres.
 //!
+//! Where a solid stands on a polygon, the part of each patch under its footprint is left out:
+//! it counts in no area, and shadow rays from a receiver, some of which start under the
+//! solid and arrive nowhere, are divided by the open fraction `u`: `V = V_rays / u`.
+//!
 //! Refinement depends on B, so passes alternate: refine with the current B, solve, and
 //! refine again until hardly any link changes. The final sweeps then gather each link
 //! between patches from its source's children where the source is split:
@@ -31,6 +35,7 @@ use crate::form_factor::link::{self, Link, UNKNOWN};
 use crate::form_factor::lobe::{self, Lobe};
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, BURIED_FRACTION};
+use crate::mesh::contact::Footprints;
 use crate::mesh::hierarchy::{along, axis_weights, Hierarchy, NodeId, NO_NODE};
 use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
@@ -100,6 +105,8 @@ pub struct HierarchyReport {
     pub rays: u64,
     /// Refinement passes.
     pub passes: usize,
+    /// Footprints of solids standing on the polygons, whose covered parts are left out.
+    pub footprints: usize,
     /// Bytes of nodes, links and per-node solution.
     pub bytes: u64,
     /// Time spent refining links (rays included), s.
@@ -162,6 +169,10 @@ struct Solver<'a> {
     /// Per node: area that sees the scene, m^2 (0 for leaves buried under an object
     /// standing on their surface), the weight of the pull.
     visible: Vec<f32>,
+    /// Footprints of the solids standing on the polygons.
+    footprints: Footprints,
+    /// Per patch: the fraction of it that no footprint covers.
+    uncovered: Vec<f32>,
     rays: u64,
 }
 
@@ -225,10 +236,17 @@ impl<'a> Solver<'a> {
             total: vec![[0.0; 3]; n],
             from_clusters: vec![[0.0; 3]; roots],
             visible: Vec::new(),
+            footprints: Footprints::find(scene, 4.0 * (min_edge * min_edge)),
+            uncovered: Vec::new(),
             places: Vec::new(),
             rays: 0,
         };
-        s.visible = s.h.nodes.iter().map(|n| n.area).collect();
+        s.uncovered = (0..s.h.len() as NodeId)
+            .map(|id| s.uncovered_part(id))
+            .collect();
+        s.visible = (s.h.nodes.iter().zip(&s.uncovered))
+            .map(|(n, u)| n.area * u)
+            .collect();
         s
     }
 
@@ -262,6 +280,16 @@ impl<'a> Solver<'a> {
         power / area / level * (area / self.total_area).sqrt() > self.settings.link_tolerance
     }
 
+    /// The fraction of patch `id` that no footprint covers (1 for clusters).
+    fn uncovered_part(&self, id: NodeId) -> f32 {
+        let n = self.h.node(id);
+        if !n.is_patch() {
+            return 1.0;
+        }
+        let corners = &n.corners[..n.len as usize];
+        1.0 - self.footprints.covered(n.polygon, corners) as f32
+    }
+
     fn can_split(&self, id: NodeId) -> bool {
         let n = self.h.node(id);
         !n.is_patch() || (n.area > self.min_area && n.depth < MAX_DEPTH)
@@ -282,7 +310,9 @@ impl<'a> Solver<'a> {
                 self.b.push(parent);
                 self.gathered.push([0.0; 3]);
                 self.total.push([0.0; 3]);
-                self.visible.push(self.h.node(c).area);
+                let u = self.uncovered_part(c);
+                self.uncovered.push(u);
+                self.visible.push(self.h.node(c).area * u);
             }
             debug_assert_eq!(first as usize + 4, self.b.len());
         }
@@ -352,7 +382,9 @@ impl<'a> Solver<'a> {
         (factor + 0.5 * spread) * differs + 0.5 * spread * max3(whole)
     }
 
-    /// Visibility from `scale` times the shadow rays of a link.
+    /// Visibility from `scale` times the shadow rays of a link, as seen from the part of the
+    /// receiver that no footprint covers: rays from under a solid standing on the receiver
+    /// arrive nowhere, so the fraction that arrives is divided by the uncovered part.
     fn estimate_visibility(&mut self, r: NodeId, s: NodeId, scale: usize) -> f32 {
         let mut rng = Rng::for_pair(self.settings.seed ^ scale as u64, r as u64, s as u64);
         let (v, cast) = link::visibility(
@@ -365,7 +397,12 @@ impl<'a> Solver<'a> {
             self.offset,
         );
         self.rays += cast as u64;
-        v
+        let open = self.uncovered[r as usize];
+        if open > 0.0 && open < 1.0 {
+            (v / open).min(1.0)
+        } else {
+            v
+        }
     }
 
     /// The six-axis bound of a cluster source's projected power toward the weights.
@@ -753,7 +790,7 @@ impl<'a> Solver<'a> {
                 if sums.0 < BURIED_FRACTION * sums.1 {
                     0.0
                 } else {
-                    n.area
+                    n.area * self.uncovered[id as usize]
                 }
             } else {
                 let first = n.children;
@@ -964,6 +1001,7 @@ pub fn solve(
         cluster_links,
         rays: s.rays,
         passes,
+        footprints: s.footprints.count(),
         bytes,
         refine_seconds,
     };
