@@ -38,8 +38,9 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
         .map(|b| (b[0] as f64 / expected - 1.0).abs())
         .fold(0.0, f64::max);
     let e = &out.report.solve.energy;
-    // Measured: mean +0.35 %, worst vertex 6.9 % (on the cube's edges). Sources taken as
-    // points rather than disks: +0.94 %.
+    // Measured: mean +0.43 %, worst vertex 7.8 % (on the cube's edges); +0.35 % and 6.9 %
+    // before the final sweeps gathered from split sources' children, which resolves the
+    // leaves' own excess along the edges. Sources taken as points rather than disks: +0.94 %.
     assert!(mean.abs() < 5e-3, "mean radiosity off by {mean}");
     assert!(worst < 0.08, "a display vertex is off by {worst}");
     // Closed: all that is emitted is absorbed (measured +0.7 %). The link sums' own error,
