@@ -36,12 +36,12 @@ const MAX_LOOP_EDGES: usize = 256;
 /// solids stand on it, as the convex pieces of it that their footprints leave uncovered.
 /// Also returns the number of footprints cut out.
 pub fn pieces(scene: &Scene) -> (Vec<(u32, Polygon)>, usize) {
-    let contacts = contact_edges(scene, 0.0);
+    let footprints = Footprints::find(scene, 0.0);
     let mut out = Vec::with_capacity(scene.polygons.len());
     let mut cut = 0;
     for (index, polygon) in scene.polygons.iter().enumerate() {
-        let edges = contacts.get(&(index as u32));
-        let parts = edges.and_then(|edges| cut_polygon(scene, polygon, edges));
+        let found = footprints.by_polygon.get(&(index as u32));
+        let parts = found.and_then(|(frame, loops)| cut_polygon(scene, polygon, frame, loops));
         match parts {
             Some((parts, footprints)) => {
                 cut += footprints;
@@ -190,15 +190,15 @@ fn contact_edges(scene: &Scene, min_area: f64) -> HashMap<u32, Vec<ContactEdge>>
     found
 }
 
-/// The footprints among `edges` on `polygon` and the convex pieces the polygon keeps
-/// outside them; `None` where no footprint overlaps it.
+/// The convex pieces `polygon` keeps outside its footprint `loops` (in `frame`'s plane
+/// coordinates), and how many of them overlap it; `None` where none does.
 fn cut_polygon(
     scene: &Scene,
     polygon: &Polygon,
-    edges: &[ContactEdge],
+    frame: &Frame,
+    loops: &[Vec<DVec2>],
 ) -> Option<(Vec<Vec<Vec3>>, usize)> {
     let eps = CONTACT_TOLERANCE * scene.diagonal() as f64;
-    let frame = Frame::of(polygon);
     let outline: Vec<DVec2> = polygon
         .vertices
         .iter()
@@ -206,16 +206,16 @@ fn cut_polygon(
         .collect();
     let mut pieces = vec![outline];
     let mut footprints = 0;
-    for footprint in loops(&frame, edges, eps) {
+    for footprint in loops {
         let mut next = Vec::with_capacity(pieces.len() + footprint.len());
         let mut overlapped = false;
         for piece in pieces {
-            if area(&intersection(&piece, &footprint)) <= eps * eps {
+            if area(&intersection(&piece, footprint)) <= eps * eps {
                 next.push(piece);
                 continue;
             }
             overlapped = true;
-            next.extend(difference(&piece, &footprint, eps));
+            next.extend(difference(&piece, footprint, eps));
         }
         footprints += overlapped as usize;
         pieces = next;

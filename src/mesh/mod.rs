@@ -149,8 +149,8 @@ impl<'a> Domain<'a> {
     }
 
     /// The polygons whole: for bases whose nodes must meet across the polygons of a surface,
-    /// and for the hierarchy, whose quadtrees are on the whole polygons (finding footprints
-    /// takes seconds on scenes of 100k polygons).
+    /// and for the hierarchy, whose quadtrees are on the whole polygons (it leaves the
+    /// footprints' covered parts out of its patches instead, [`contact::Footprints`]).
     pub fn whole(scene: &'a Scene) -> Self {
         let pieces = (0..)
             .zip(scene.polygons.iter().map(Cow::Borrowed))
