@@ -5,10 +5,12 @@
 mod common;
 
 use common::{case_scene, data, run};
+use glam::Vec3;
 use radiosity::evaluate::{self, Matching};
+use radiosity::form_factor::kernel::point_to_polygon;
 use radiosity::mesh::Resolution;
 use radiosity::pipeline::Settings;
-use radiosity::scene::{cornell_box, generate};
+use radiosity::scene::{cornell_box, generate, Material, SceneBuilder};
 use radiosity::solve::Method;
 
 fn hierarchical(display: usize) -> Settings {
@@ -38,15 +40,92 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
         .map(|b| (b[0] as f64 / expected - 1.0).abs())
         .fold(0.0, f64::max);
     let e = &out.report.solve.energy;
-    // Measured: mean +0.43 %, worst vertex 7.8 % (on the cube's edges); +0.35 % and 6.9 %
-    // before the final sweeps gathered from split sources' children, which resolves the
-    // leaves' own excess along the edges. Sources taken as points rather than disks: +0.94 %.
-    assert!(mean.abs() < 5e-3, "mean radiosity off by {mean}");
+    // Measured: mean +0.02 %, worst vertex 7.1 % (on the cube's edges). A third of the
+    // light crosses cluster links. Before their points' model was corrected by the
+    // clusters' parts: +0.43 % and 7.8 % (links from clusters spanning an edge of the cube
+    // were 5.9 % high), and +0.49 % once flat clusters' lobes were exact, the order-two
+    // expansion's errors having offset part of it. Sources taken as points rather than
+    // disks: +0.94 %. The bound is 0.5 %.
+    assert!(mean.abs() < 3e-3, "mean radiosity off by {mean}");
     assert!(worst < 0.08, "a display vertex is off by {worst}");
-    // Closed: all that is emitted is absorbed (measured +0.7 %). The link sums' own error,
-    // reported as escaped light, is larger (measured 4 %).
+    // Closed: all that is emitted is absorbed (measured +0.04 %). The link sums' own error,
+    // reported as escaped light, is larger (measured 4.3 %).
     assert!((e.absorbed[0] / e.emitted[0] - 1.0).abs() < 0.02, "{e:?}");
     assert!(e.escaped[0] < 0.06 * e.emitted[0], "{e:?}");
+}
+
+#[test]
+fn a_flat_cluster_of_emitters_lights_a_far_patch_by_its_cosine() {
+    // A 1 m square light of 4 x 4 tiles 5 m above a 0.1 m floor patch: at a loose
+    // tolerance the patch takes all of it through one link from the tiles' cluster, whose
+    // lobe is a single clamped cosine (the order-two expansion is 6 % high toward its
+    // normal, which points straight at the patch).
+    let mut b = SceneBuilder::new("panel");
+    let light = b.material(Material {
+        name: "light".into(),
+        reflectance: [0.0; 3],
+        emission: [10.0; 3],
+    });
+    let grey = b.material(Material {
+        name: "grey".into(),
+        reflectance: [0.5; 3],
+        emission: [0.0; 3],
+    });
+    for i in 0..4 {
+        for j in 0..4 {
+            let (x, y) = (-0.5 + 0.25 * i as f32, -0.5 + 0.25 * j as f32);
+            let tile = vec![
+                Vec3::new(x, y, 5.0),
+                Vec3::new(x, y + 0.25, 5.0),
+                Vec3::new(x + 0.25, y + 0.25, 5.0),
+                Vec3::new(x + 0.25, y, 5.0),
+            ];
+            b.face("light", tile, light);
+        }
+    }
+    let patch = [(-0.05, -0.05), (0.05, -0.05), (0.05, 0.05), (-0.05, 0.05)];
+    b.face(
+        "patch",
+        patch.iter().map(|&(x, y)| Vec3::new(x, y, 0.0)).collect(),
+        grey,
+    );
+    let scene = b.build().unwrap();
+    let mut s = hierarchical(1);
+    s.hierarchy.link_tolerance = 1.0;
+    let out = run(&scene, &s);
+    let h = out.report.hierarchy.as_ref().unwrap();
+    assert!(h.cluster_links >= 1, "{h:?}");
+    // Exact: the light's point-to-polygon factor at the patch's centre (its corners see
+    // 0.2 % less), 0.012572. Measured: the leaf +0.55 %, the display's vertices +0.45 to
+    // +0.58 %, the error of taking the tiles' clusters as points ((size / distance)^2 is
+    // 4 %); the order-two lobe gives +6.4 %, and the display without the disk term +1.0 %.
+    let square = [(-0.5, -0.5), (-0.5, 0.5), (0.5, 0.5), (0.5, -0.5)]
+        .map(|(x, y)| glam::DVec3::new(x, y, 5.0));
+    let f = point_to_polygon(glam::DVec3::ZERO, glam::DVec3::Z, &square, -glam::DVec3::Z);
+    let exitance = scene.materials[light as usize].exitance()[0] as f64;
+    let expected = 0.5 * exitance * f;
+    let surface = scene
+        .surfaces
+        .iter()
+        .position(|s| s.name == "patch")
+        .unwrap();
+    for (e, b) in out.mesh.elements.iter().zip(&out.solution.radiosity) {
+        if e.surface as usize == surface {
+            assert!(
+                (b[0] / expected - 1.0).abs() < 0.015,
+                "{} vs {expected}",
+                b[0]
+            );
+        }
+    }
+    for (p, b) in out.lit.positions.iter().zip(&out.lit.radiosity) {
+        if p.z < 1.0 {
+            assert!(
+                (b[0] as f64 / expected - 1.0).abs() < 0.015,
+                "{b:?} vs {expected}"
+            );
+        }
+    }
 }
 
 #[test]
@@ -112,7 +191,8 @@ fn the_closed_room_absorbs_what_it_emits() {
     let out = run(&generate::room(1_000), &hierarchical(1));
     let e = &out.report.solve.energy;
     let ratio = e.absorbed[0] / e.emitted[0];
-    // Measured: 0.943. The rest is lost where it should be: on the backs of the light
+    // Measured: 0.957 (0.943 before cluster links' points' model was corrected by their
+    // parts and flat clusters' lobes were made exact). The rest is lost where it should be: on the backs of the light
     // panels, one-sided and so black, that hang 1 mm below the ceiling (the ceiling's link
     // sums are 7 % short), and in leaves straddling the tables' contact lines.
     assert!(

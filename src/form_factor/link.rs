@@ -16,6 +16,8 @@
 //! [`crate::mesh::hierarchy`]. The transfer is bounded with the
 //! distance between the nodes' bounding spheres and directions widened by their angular
 //! size, so a cluster link is only accepted where the whole power it could carry is small.
+//! The points' model is then corrected by the same model over the ends' parts
+//! ([`refined_cluster_factor`]): a cluster's centre lies off its surfaces.
 
 use super::kernel;
 use super::sample::{self, Rng};
@@ -223,6 +225,78 @@ pub fn cluster_factor(h: &Hierarchy, r: NodeId, s: NodeId, g: &PointCoupling) ->
     f
 }
 
+/// Levels below a cluster end that [`refined_cluster_factor`] takes its parts from.
+const REFINED_LEVELS: u32 = 2;
+
+/// The power a link involving a cluster would carry at unit radiosity in the points' model
+/// ([`cluster_factor`] times the ends' areas toward each other, six-axis for clusters); `None`
+/// where the ends' bounding spheres overlap.
+fn unit_transfer(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<f64> {
+    let g = point_coupling(h, r, s);
+    if g.gap <= 0.0 {
+        return None;
+    }
+    let side = |id: NodeId, w: Vec3, patch: f64| {
+        let n = h.node(id);
+        if n.is_patch() {
+            patch
+        } else {
+            projected_area(h, id, w, &axis_weights(w)) as f64
+        }
+    };
+    let area_r = side(r, g.direction, h.node(r).area as f64);
+    let area_s = side(s, -g.direction, 1.0);
+    Some(cluster_factor(h, r, s, &g) * area_r * area_s)
+}
+
+/// The cluster ends' descendants `levels` down (patches stand for themselves).
+fn parts(h: &Hierarchy, id: NodeId, levels: u32, out: &mut Vec<NodeId>) {
+    if levels == 0 || h.node(id).is_patch() {
+        out.push(id);
+        return;
+    }
+    for c in h.children(id) {
+        parts(h, c, levels - 1, out);
+    }
+}
+
+/// How far the parts' model of a cluster link may move the whole's: a factor of two either
+/// way (beyond, the two disagree about which way the surfaces face, not how far they are).
+pub const MOST_CORRECTION: f64 = 2.0;
+
+/// [`cluster_factor`], with the points' model of the whole corrected by that of its parts:
+/// scaled by the ratio of the unit-radiosity transfer summed over the ends' descendants
+/// two levels down to the ends' own. A cluster's centre lies off its surfaces (inside
+/// a room's corner, between a table's top and legs), and the point model from there is off
+/// by several per cent at the distances where the oracle accepts a link, always the same
+/// way for a concave group; the parts' centres lie nearer their surfaces. The radiosity is
+/// still taken from the whole (its lobe), so this corrects the geometry only. `None` where
+/// the parts' spheres overlap or the ratio passes [`MOST_CORRECTION`]: there the parts'
+/// model is no better than the whole's, and the plain factor stands.
+pub fn refined_cluster_factor(
+    h: &Hierarchy,
+    r: NodeId,
+    s: NodeId,
+    g: &PointCoupling,
+) -> Option<f64> {
+    let factor = cluster_factor(h, r, s, g);
+    let whole = unit_transfer(h, r, s)?;
+    let (mut rs, mut ss) = (Vec::new(), Vec::new());
+    parts(h, r, REFINED_LEVELS, &mut rs);
+    parts(h, s, REFINED_LEVELS, &mut ss);
+    let mut fine = 0.0;
+    for &a in &rs {
+        for &b in &ss {
+            fine += unit_transfer(h, a, b)?;
+        }
+    }
+    if whole <= 0.0 {
+        return (fine <= 0.0).then_some(factor);
+    }
+    let ratio = fine / whole;
+    (ratio * MOST_CORRECTION >= 1.0 && ratio <= MOST_CORRECTION).then_some(factor * ratio)
+}
+
 /// A random point on a node's surfaces (area-uniform) and the normal there.
 pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) {
     let mut n = h.node(id);
@@ -394,6 +468,75 @@ mod tests {
                 e.factor
             );
         }
+    }
+
+    #[test]
+    fn a_clusters_parts_correct_its_points_model() {
+        // A room's corner, floor and wall of 2 x 2 tiles each, seen from a panel of 8 tiles
+        // 3 m away that faces it at 45 degrees: the corner cluster's centre lies in the air
+        // in front of its tiles.
+        let mut b = crate::scene::SceneBuilder::new("corner");
+        let material = |emission: f32| crate::scene::Material {
+            name: format!("m{emission}"),
+            reflectance: [0.5; 3],
+            emission: [emission; 3],
+        };
+        let (m, light) = (b.material(material(0.0)), b.material(material(1.0)));
+        let tile = |o: Vec3, u: Vec3, v: Vec3| vec![o, o + u, o + u + v, o + v];
+        for i in 0..2 {
+            for j in 0..2 {
+                let (a, c) = (0.5 * i as f32, 0.5 * j as f32);
+                let half = 0.5;
+                let (floor, wall) = (Vec3::new(a, 5.0 + c, 0.0), Vec3::new(0.0, 5.0 + a, c));
+                b.face("floor", tile(floor, Vec3::X * half, Vec3::Y * half), m);
+                b.face("wall", tile(wall, Vec3::Y * half, Vec3::Z * half), m);
+            }
+        }
+        // The panel: 2 x 4 tiles of 0.25 m around (3, 5.5, 3), facing (-1, 0, -1).
+        let (u, v) = (Vec3::Y * 0.25, Vec3::new(0.25, 0.0, -0.25) / 2f32.sqrt());
+        for i in 0..4 {
+            for j in 0..2 {
+                let o = Vec3::new(3.0, 5.0, 3.0) + u * i as f32 + v * (j as f32 - 1.0);
+                b.face("panel", tile(o, u, v), light);
+            }
+        }
+        let scene = b.build().unwrap();
+        let h = Hierarchy::new(&scene);
+        let corner = (0..h.len() as NodeId)
+            .find(|&id| {
+                let n = h.node(id);
+                !n.is_patch()
+                    && h.clusters[n.children as usize].roots.len() == 8
+                    && n.centre.x < 1.0
+            })
+            .expect("the corner's tiles make one cluster");
+        let panel = (0..h.len() as NodeId)
+            .find(|&id| h.node(id).is_patch() && h.node(id).centre.x > 2.0)
+            .unwrap();
+        let rn = h.node(panel);
+        assert!(rn.normal.dot(Vec3::new(-1.0, 0.0, -1.0).normalize()) > 0.999);
+        // Exact: the tiles' point-to-polygon factors at the panel tile's centre.
+        let c = &h.clusters[h.node(corner).children as usize];
+        let exact: f64 = h.order[c.roots.start as usize..c.roots.end as usize]
+            .iter()
+            .map(|&k| {
+                let (kc, kl) = h.node(k).corners_f64();
+                let (x, n) = (rn.centre.as_dvec3(), rn.normal.as_dvec3());
+                kernel::point_to_polygon(x, n, &kc[..kl], h.node(k).normal.as_dvec3())
+            })
+            .sum();
+        // The model's: the factor times the tiles' area seen along the centres' direction.
+        let g = point_coupling(&h, panel, corner);
+        let w = -g.direction;
+        let seen = projected_area(&h, corner, w, &axis_weights(w)) as f64;
+        let plain = cluster_factor(&h, panel, corner, &g) * seen;
+        let refined = refined_cluster_factor(&h, panel, corner, &g).unwrap() * seen;
+        // Measured: the whole's model +9.0 %, its parts' -0.5 %.
+        assert!(plain / exact - 1.0 > 0.05, "{plain} vs {exact}");
+        assert!(
+            (refined / exact - 1.0).abs() < 0.015,
+            "{refined} vs {exact}"
+        );
     }
 
     #[test]

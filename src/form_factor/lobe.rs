@@ -13,8 +13,12 @@
 //! so is the irradiance a cluster takes in over its links, turned into each patch's own
 //! cosine at its normal. The cut keeps the `l = 0` term exactly, so a lobe carries its
 //! total power (integrated over all directions) without error; a single patch's lobe is off
-//! by at most `0.1` of its peak, near grazing directions. Six axis weights, the other cheap
-//! choice, overstate a sphere's projected area by up to `sqrt(3)`.
+//! by at most `0.1` of its peak, near grazing directions (and `+6 %` at the peak). Six axis
+//! weights, the other cheap choice, overstate a sphere's projected area by up to `sqrt(3)`.
+//!
+//! A flat cluster (a wall or a table top split into many polygons, every normal `n` the
+//! same) needs no expansion: its lobe is `P max(0, n . w)` with `P = sum_k B_k A_k`, which
+//! the `l = 0` term keeps exactly ([`toward`]).
 
 use glam::Vec3;
 use std::f32::consts::PI;
@@ -35,11 +39,14 @@ const COSINE: [f32; 9] = [
     PI / 4.0,
 ];
 
+/// `Y_00`, the constant harmonic `1 / (2 sqrt(pi))`.
+const Y00: f32 = 0.282_094_8;
+
 /// The real spherical harmonics `Y_lm(w)` for l <= 2 at a unit direction.
 pub fn basis(w: Vec3) -> [f32; 9] {
     let (x, y, z) = (w.x, w.y, w.z);
     [
-        0.282_094_8,
+        Y00,
         0.488_602_5 * y,
         0.488_602_5 * z,
         0.488_602_5 * x,
@@ -79,6 +86,22 @@ pub fn eval(lobe: &Lobe, w: Vec3) -> [f64; 3] {
         let v: f32 = (0..9).map(|k| y[k] * lobe[k][c]).sum();
         v.max(0.0) as f64
     })
+}
+
+/// The lobe's value toward `w` for a cluster that is flat about `normal` (see [`toward`]).
+fn flat(lobe: &Lobe, normal: Vec3, w: Vec3) -> [f64; 3] {
+    // The l = 0 coefficient of `P max(0, n . w)` is `pi Y_00 P`.
+    let cosine = normal.dot(w).max(0.0) / (COSINE[0] * Y00);
+    std::array::from_fn(|c| (lobe[0][c] * cosine) as f64)
+}
+
+/// A cluster's lobe toward `w`: exact, `P max(0, n . w)`, where every cosine added shares the
+/// axis `normal`; the order-two expansion ([`eval`]) otherwise.
+pub fn toward(lobe: &Lobe, normal: Option<Vec3>, w: Vec3) -> [f64; 3] {
+    match normal {
+        Some(n) => flat(lobe, n, w),
+        None => eval(lobe, w),
+    }
 }
 
 #[cfg(test)]
@@ -132,6 +155,32 @@ mod tests {
                 "{v} toward {w}"
             );
         }
+    }
+
+    #[test]
+    fn a_flat_lobe_is_its_clamped_cosine_exactly() {
+        // Tiles of one wall, powers 1, 2 and 0.5: `P max(0, n . w)` with P = 3.5, where the
+        // order-two expansion is 6 % high toward the normal.
+        let n = Vec3::new(0.0, -0.6, 0.8);
+        let mut lobe = Lobe::default();
+        for p in [1.0, 2.0, 0.5] {
+            add_cosine(&mut lobe, n, [p, 0.0, 2.0 * p]);
+        }
+        for i in 0..=40 {
+            for j in 0..80 {
+                let w = direction(PI * i as f32 / 40.0, 2.0 * PI * j as f32 / 80.0);
+                let exact = 3.5 * n.dot(w).max(0.0) as f64;
+                let v = toward(&lobe, Some(n), w);
+                assert!(
+                    (v[0] - exact).abs() < 1e-5 * 3.5,
+                    "{v:?} vs {exact} toward {w}"
+                );
+                assert!(v[1] == 0.0 && (v[2] - 2.0 * v[0]).abs() < 1e-5 * 7.0);
+            }
+        }
+        let peak = eval(&lobe, n)[0] / 3.5;
+        assert!((peak - 1.0625).abs() < 1e-4, "{peak}");
+        assert_eq!(toward(&lobe, None, n), eval(&lobe, n));
     }
 
     #[test]

@@ -97,6 +97,9 @@ pub struct Cluster {
     pub projected: [f32; 6],
     /// Largest reflectance of any patch below, per channel.
     pub max_reflectance: [f32; 3],
+    /// The normal every patch below shares (within [`FLAT_COS`]), if they share one: such a
+    /// flat cluster emits and receives by one clamped cosine, exactly.
+    pub normal: Option<Vec3>,
     /// Bounding box.
     pub lo: Vec3,
     /// Bounding box.
@@ -119,6 +122,10 @@ pub struct Hierarchy {
     /// Patch roots of each input polygon: `root_start[p]..root_start[p + 1]`.
     root_start: Vec<u32>,
 }
+
+/// Cosine of the widest angle between patch normals in a flat cluster (0.8 degrees): the
+/// clamped cosines of its patches then differ by at most 0.014 from their common one.
+pub const FLAT_COS: f32 = 0.9999;
 
 /// Deepest subdivision of a display cell below its patch root.
 const DISPLAY_DEPTH: u8 = 24;
@@ -281,9 +288,15 @@ impl Hierarchy {
         let mut projected = [0.0f32; 6];
         let mut max_reflectance = [0.0f32; 3];
         let mut area = 0.0;
-        for child in [left, right] {
+        let mut normals = [None; 2];
+        for (child, normal) in [left, right].into_iter().zip(&mut normals) {
             let n = &self.nodes[child as usize];
             area += n.area;
+            *normal = if n.is_patch() {
+                Some(n.normal)
+            } else {
+                self.clusters[n.children as usize].normal
+            };
             if n.is_patch() {
                 for c in &n.corners[..n.len as usize] {
                     lo = lo.min(*c);
@@ -310,11 +323,22 @@ impl Hierarchy {
         }
         let centre = (lo + hi) / 2.0;
         let id = self.nodes.len() as NodeId;
+        // Flat when every patch below is within FLAT_COS of the first one's normal.
+        let normal = match normals {
+            [Some(a), Some(_)] => {
+                let flat = order[start..end]
+                    .iter()
+                    .all(|&k| self.nodes[k as usize].normal.dot(a) >= FLAT_COS);
+                flat.then_some(a)
+            }
+            _ => None,
+        };
         self.clusters.push(Cluster {
             children: [left, right],
             roots: start as u32..end as u32,
             projected,
             max_reflectance,
+            normal,
             lo,
             hi,
         });
@@ -544,6 +568,55 @@ mod tests {
         // Projected areas: the red and green walls face each other, and the blocks' sides
         // cancel, so as much area faces +x as -x.
         assert!((c.projected[0] - c.projected[1]).abs() < 0.05 * c.projected[0]);
+    }
+
+    #[test]
+    fn flat_clusters_are_those_whose_patches_share_a_normal() {
+        // A floor of 4 x 4 tiles, one of them tilted by 2 degrees, and a wall of 2 tiles.
+        let (mut b, m) = crate::scene::unit_square_builder();
+        let tilt = 2f32.to_radians().tan();
+        for i in 0..4 {
+            for j in 0..4 {
+                let (x, y) = (2.0 + i as f32, j as f32);
+                let dz = if (i, j) == (3, 3) { tilt } else { 0.0 };
+                let v = vec![
+                    Vec3::new(x, y, 0.0),
+                    Vec3::new(x + 1.0, y, dz),
+                    Vec3::new(x + 1.0, y + 1.0, dz),
+                    Vec3::new(x, y + 1.0, 0.0),
+                ];
+                b.face("floor", v, m);
+            }
+        }
+        for k in 0..2 {
+            let y = k as f32;
+            let v = vec![
+                Vec3::new(1.5, y, 0.0),
+                Vec3::new(1.5, y + 1.0, 0.0),
+                Vec3::new(1.5, y + 1.0, 1.0),
+                Vec3::new(1.5, y, 1.0),
+            ];
+            b.face("wall", v, m);
+        }
+        let scene = b.build().unwrap();
+        let h = Hierarchy::new(&scene);
+        let mut flat = 0;
+        for c in &h.clusters {
+            let normals: Vec<Vec3> = h.order[c.roots.start as usize..c.roots.end as usize]
+                .iter()
+                .map(|&k| h.node(k).normal)
+                .collect();
+            let shared = normals.iter().all(|n| n.dot(normals[0]) >= FLAT_COS);
+            assert_eq!(c.normal.is_some(), shared, "{normals:?}");
+            if let Some(n) = c.normal {
+                assert!(n.dot(Vec3::Z) > 0.9999 || n.dot(Vec3::X) > 0.9999, "{n}");
+                flat += 1;
+            }
+        }
+        // The unit square, 15 level tiles and the wall's pair make flat clusters below the
+        // top; the tilted tile and the wall keep the top from being one.
+        assert!(flat >= 4, "{flat} flat clusters");
+        assert!(h.clusters[h.node(h.top).children as usize].normal.is_none());
     }
 
     #[test]

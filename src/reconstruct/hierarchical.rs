@@ -10,10 +10,10 @@
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
 //! visible cast their shadow rays again from `x`.
 
-use crate::form_factor::link::Link;
+use crate::form_factor::link::{self, Link};
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, shoot};
-use crate::mesh::hierarchy::{NodeId, NO_NODE};
+use crate::mesh::hierarchy::{axis_weights, NodeId, NO_NODE};
 use crate::solve::hierarchical::HierarchicalSolution;
 use crate::visibility::Visibility;
 use glam::DVec3;
@@ -124,8 +124,20 @@ impl Gather<'_> {
         if cos <= 0.0 {
             return;
         }
-        let i = solution.cluster_intensity(l.source, (-u / d2.sqrt()).as_vec3());
-        let f = l.visibility as f64 * cos / (PI * d2);
+        let w = (-u / d2.sqrt()).as_vec3();
+        let i = solution.cluster_intensity(l.source, w);
+        // The solver's model: the cluster seen as a disk of its projected area, with the
+        // link's correction from the clusters' parts.
+        let h = &solution.hierarchy;
+        let disk = link::projected_area(h, l.source, w, &axis_weights(w)) as f64;
+        let g = link::point_coupling(h, l.receiver, l.source);
+        let whole = link::cluster_factor(h, l.receiver, l.source, &g);
+        let correction = if whole > 0.0 {
+            l.factor as f64 / whole
+        } else {
+            1.0
+        };
+        let f = l.visibility as f64 * correction * cos / (PI * d2 + disk);
         for k in 0..3 {
             self.irradiance[k] += f * i[k];
         }

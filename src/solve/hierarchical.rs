@@ -7,7 +7,9 @@
 //! `B = E + rho H`, and a pull carries radiosity back up as area averages. Clusters keep
 //! their projected power `sum B A max(0, n . w)` as a [`Lobe`] for the gather and along the
 //! six axes as a bound for the oracle; the irradiance a cluster takes in is a lobe too,
-//! evaluated at each patch's own normal on the way down. Links are made by refinement from
+//! evaluated at each patch's own normal on the way down. A flat cluster (every patch's
+//! normal the same: a wall or a ceiling of many polygons) needs no expansion, and emits and
+//! takes in exactly, by its one clamped cosine. Links are made by refinement from
 //! the top cluster's link to itself: a link is kept where the radiosity it could misplace at
 //! its receiver, relative to the receiver's own and weighted by `sqrt(A_R / A_total)`, is
 //! below the link tolerance, else the receiver or the source is split. The power a link may
@@ -18,7 +20,8 @@
 //!   where shadow rays find the pair partly visible, `rho_R B_S A_R F_RS`, so that shadow
 //!   boundaries get small patches and open regions stay coarse;
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
-//!   bounding spheres.
+//!   bounding spheres. The link's factor, the ends taken as points, is corrected by the same
+//!   model over the ends' parts two levels down.
 //!
 //! Where a solid stands on a polygon, the part of each patch under its footprint is left out:
 //! it counts in no area, and shadow rays from a receiver, some of which start under the
@@ -155,10 +158,11 @@ struct Solver<'a> {
     power: Vec<[[f64; 3]; 6]>,
     /// Per cluster: projected power `sum B A max(0, n . w)` as a lobe, what is gathered.
     lobes: Vec<Lobe>,
-    /// Per node: irradiance gathered over its own links (patches).
+    /// Per node: irradiance gathered over its own links (patches and flat clusters, whose
+    /// patches share the normal it is for).
     gathered: Vec<[f64; 3]>,
-    /// Per cluster: irradiance gathered over its links, as a lobe over the receiving
-    /// normal: `sum_links E max(0, n . u)`.
+    /// Per cluster that is not flat: irradiance gathered over its links, as a lobe over the
+    /// receiving normal: `sum_links E max(0, n . u)`.
     binned: Vec<Lobe>,
     /// Per node: total irradiance, ancestors included (patches).
     total: Vec<[f64; 3]>,
@@ -516,10 +520,12 @@ impl<'a> Solver<'a> {
         if self.too_large(bound, r) && self.split_either(r, s, larger_first, stack) {
             return true;
         }
-        let factor = old.map_or_else(
-            || link::cluster_factor(&self.h, r, s, &g) as f32,
-            |l| l.factor,
-        );
+        let factor = match old {
+            Some(l) => l.factor,
+            None => link::refined_cluster_factor(&self.h, r, s, &g)
+                .unwrap_or_else(|| link::cluster_factor(&self.h, r, s, &g))
+                as f32,
+        };
         let mut visibility = old.map_or(UNKNOWN, |l| l.visibility);
         let mut changed = old.is_none();
         if visibility.is_nan() && intensity > 0.0 {
@@ -640,32 +646,39 @@ impl<'a> Solver<'a> {
                 self.places[l.receiver as usize],
                 self.places[l.source as usize],
             );
+            let u = (sc - rc).normalize_or_zero();
             let i = if s_slot == NO_NODE {
                 self.b[l.source as usize]
             } else {
-                let u = (sc - rc).normalize_or_zero();
-                lobe::eval(&self.lobes[s_slot as usize], -u)
+                let s = s_slot as usize;
+                lobe::toward(&self.lobes[s], self.h.clusters[s].normal, -u)
             };
             if r_slot == NO_NODE {
                 add_scaled(&mut self.gathered[l.receiver as usize], c, i);
+            } else if let Some(n) = self.h.clusters[r_slot as usize].normal {
+                // A flat cluster takes in its patches' own irradiance, exactly.
+                let cosine = c * n.dot(u).max(0.0) as f64;
+                add_scaled(&mut self.gathered[l.receiver as usize], cosine, i);
             } else {
-                let u = (sc - rc).normalize_or_zero();
                 lobe::add_cosine(&mut self.binned[r_slot as usize], u, i.map(|x| c * x));
             }
         }
     }
 
-    /// Push: carries irradiance down to every patch (`total`), clusters' lobes evaluated at
-    /// each patch root's normal.
+    /// Push: carries irradiance down to every patch (`total`). Lobes gathered by clusters
+    /// are evaluated at each patch root's normal, or once at a flat cluster's, whose
+    /// irradiance then comes down as `down` with its own.
     fn push(&mut self, id: NodeId, down: [f64; 3], bins: Lobe) {
         let n = self.h.node(id);
         if n.is_patch() {
-            let mut total = down;
-            add_scaled(&mut total, 1.0, self.gathered[id as usize]);
+            let mut total = self.gathered[id as usize];
             if n.depth == 0 {
-                let from = lobe::eval(&bins, n.normal);
+                let mut from = lobe::eval(&bins, n.normal);
+                add_scaled(&mut from, 1.0, down);
                 self.from_clusters[id as usize] = from;
                 add_scaled(&mut total, 1.0, from);
+            } else {
+                add_scaled(&mut total, 1.0, down);
             }
             self.total[id as usize] = total;
             if n.children != NO_NODE {
@@ -678,8 +691,14 @@ impl<'a> Solver<'a> {
             let slot = n.children as usize;
             let mut bins = bins;
             lobe::add(&mut bins, &self.binned[slot], 1.0);
+            let mut down = down;
+            if let Some(normal) = self.h.clusters[slot].normal {
+                add_scaled(&mut down, 1.0, lobe::eval(&bins, normal));
+                add_scaled(&mut down, 1.0, self.gathered[id as usize]);
+                bins = Lobe::default();
+            }
             for c in self.h.clusters[slot].children {
-                self.push(c, [0.0; 3], bins);
+                self.push(c, down, bins);
             }
         }
     }
@@ -1039,10 +1058,9 @@ impl HierarchicalSolution {
 
     /// A cluster's projected power `sum B A max(0, n . w)` toward the unit direction `w`, W.
     pub fn cluster_intensity(&self, id: NodeId, w: Vec3) -> [f64; 3] {
-        lobe::eval(
-            &self.cluster_lobes[self.hierarchy.node(id).children as usize],
-            w,
-        )
+        let slot = self.hierarchy.node(id).children as usize;
+        let normal = self.hierarchy.clusters[slot].normal;
+        lobe::toward(&self.cluster_lobes[slot], normal, w)
     }
 
     /// Irradiance a patch root receives through the clusters above it, W/m^2.
