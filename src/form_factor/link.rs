@@ -225,39 +225,46 @@ pub fn cluster_factor(h: &Hierarchy, r: NodeId, s: NodeId, g: &PointCoupling) ->
     f
 }
 
-/// Levels below a cluster end that [`refined_cluster_factor`] takes its parts from.
+/// Levels below a cluster end that [`refined_cluster_factor`] takes its parts from (each
+/// cluster has two children, so at most four parts).
 const REFINED_LEVELS: u32 = 2;
 
-/// The power a link involving a cluster would carry at unit radiosity in the points' model
-/// ([`cluster_factor`] times the ends' areas toward each other, six-axis for clusters); `None`
-/// where the ends' bounding spheres overlap.
+/// The power a link involving a cluster would carry at unit radiosity in the points' model,
+/// `a_R a_S / (pi d^2 + a_S)` with `a` each end's area seen along the line between the
+/// centres ([`projected_area`]): [`cluster_factor`] times the ends' areas. `None` where the
+/// ends' bounding spheres overlap.
 fn unit_transfer(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<f64> {
-    let g = point_coupling(h, r, s);
-    if g.gap <= 0.0 {
+    let (rn, sn) = (h.node(r), h.node(s));
+    let u = sn.centre - rn.centre;
+    let d = u.length();
+    if d <= rn.radius + sn.radius {
         return None;
     }
-    let side = |id: NodeId, w: Vec3, patch: f64| {
-        let n = h.node(id);
-        if n.is_patch() {
-            patch
-        } else {
-            projected_area(h, id, w, &axis_weights(w)) as f64
-        }
-    };
-    let area_r = side(r, g.direction, h.node(r).area as f64);
-    let area_s = side(s, -g.direction, 1.0);
-    Some(cluster_factor(h, r, s, &g) * area_r * area_s)
+    let w = u / d;
+    let a_r = projected_area(h, r, w, &axis_weights(w)) as f64;
+    let a_s = projected_area(h, s, -w, &axis_weights(-w)) as f64;
+    Some(a_r * a_s / (PI * (d as f64).powi(2) + a_s))
 }
 
-/// The cluster ends' descendants `levels` down (patches stand for themselves).
-fn parts(h: &Hierarchy, id: NodeId, levels: u32, out: &mut Vec<NodeId>) {
-    if levels == 0 || h.node(id).is_patch() {
-        out.push(id);
-        return;
+/// The ends' parts [`REFINED_LEVELS`] down: a cluster's descendants, a patch itself.
+fn parts(h: &Hierarchy, id: NodeId) -> ([NodeId; 4], usize) {
+    let (mut out, mut len) = ([id; 4], 1);
+    for _ in 0..REFINED_LEVELS {
+        let mut next = ([id; 4], 0);
+        for &p in &out[..len] {
+            if h.node(p).is_patch() {
+                next.0[next.1] = p;
+                next.1 += 1;
+            } else {
+                for c in h.children(p) {
+                    next.0[next.1] = c;
+                    next.1 += 1;
+                }
+            }
+        }
+        (out, len) = next;
     }
-    for c in h.children(id) {
-        parts(h, c, levels - 1, out);
-    }
+    (out, len)
 }
 
 /// How far the parts' model of a cluster link may move the whole's: a factor of two either
@@ -281,12 +288,10 @@ pub fn refined_cluster_factor(
 ) -> Option<f64> {
     let factor = cluster_factor(h, r, s, g);
     let whole = unit_transfer(h, r, s)?;
-    let (mut rs, mut ss) = (Vec::new(), Vec::new());
-    parts(h, r, REFINED_LEVELS, &mut rs);
-    parts(h, s, REFINED_LEVELS, &mut ss);
+    let ((rs, rl), (ss, sl)) = (parts(h, r), parts(h, s));
     let mut fine = 0.0;
-    for &a in &rs {
-        for &b in &ss {
+    for &a in &rs[..rl] {
+        for &b in &ss[..sl] {
             fine += unit_transfer(h, a, b)?;
         }
     }

@@ -88,11 +88,17 @@ pub fn eval(lobe: &Lobe, w: Vec3) -> [f64; 3] {
     })
 }
 
+/// The total weight of the cosines added to `lobe`, per channel: `P = sum_k B_k A_k` for a
+/// cluster's power (the `l = 0` coefficient of `P max(0, n . w)` is `pi Y_00 P`, whatever
+/// `n`).
+pub fn power(lobe: &Lobe) -> [f64; 3] {
+    std::array::from_fn(|c| (lobe[0][c] / (COSINE[0] * Y00)) as f64)
+}
+
 /// The lobe's value toward `w` for a cluster that is flat about `normal` (see [`toward`]).
 fn flat(lobe: &Lobe, normal: Vec3, w: Vec3) -> [f64; 3] {
-    // The l = 0 coefficient of `P max(0, n . w)` is `pi Y_00 P`.
-    let cosine = normal.dot(w).max(0.0) / (COSINE[0] * Y00);
-    std::array::from_fn(|c| (lobe[0][c] * cosine) as f64)
+    let cosine = normal.dot(w).max(0.0) as f64;
+    power(lobe).map(|p| p * cosine)
 }
 
 /// A cluster's lobe toward `w`: exact, `P max(0, n . w)`, where every cosine added shares the
