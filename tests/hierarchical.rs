@@ -96,9 +96,10 @@ fn a_flat_cluster_of_emitters_lights_a_far_patch_by_its_cosine() {
     let h = out.report.hierarchy.as_ref().unwrap();
     assert!(h.cluster_links >= 1, "{h:?}");
     // Exact: the light's point-to-polygon factor at the patch's centre (its corners see
-    // 0.2 % less), 0.012572. Measured: the leaf +0.55 %, the display's vertices +0.45 to
-    // +0.58 %, the error of taking the tiles' clusters as points ((size / distance)^2 is
-    // 4 %); the order-two lobe gives +6.4 %, and the display without the disk term +1.0 %.
+    // 0.2 % less), 0.012572. Measured: the leaf +0.55 %, the error of taking the tiles'
+    // clusters as points ((size / distance)^2 is 4 %), the display's vertices +0.04 to
+    // +0.17 %; the order-two lobe gives +6.4 %, and the display without the disk term and
+    // the link's correction +1.0 %.
     let square = [(-0.5, -0.5), (-0.5, 0.5), (0.5, 0.5), (0.5, -0.5)]
         .map(|(x, y)| glam::DVec3::new(x, y, 5.0));
     let f = point_to_polygon(glam::DVec3::ZERO, glam::DVec3::Z, &square, -glam::DVec3::Z);

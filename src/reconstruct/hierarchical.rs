@@ -126,18 +126,22 @@ impl Gather<'_> {
         }
         let w = (-u / d2.sqrt()).as_vec3();
         let i = solution.cluster_intensity(l.source, w);
-        // The solver's model: the cluster seen as a disk of its projected area, with the
-        // link's correction from the clusters' parts.
+        // The solver's model, the cluster seen as a disk of its projected area, at the
+        // point; scaled as the link's factor is at the receiver's centre, which carries the
+        // correction from the clusters' parts.
         let h = &solution.hierarchy;
         let disk = link::projected_area(h, l.source, w, &axis_weights(w)) as f64;
-        let g = link::point_coupling(h, l.receiver, l.source);
-        let whole = link::cluster_factor(h, l.receiver, l.source, &g);
-        let correction = if whole > 0.0 {
-            l.factor as f64 / whole
+        let model = |cos: f64, d2: f64| cos / (PI * d2 + disk);
+        let r = h.node(l.receiver);
+        let ur = s.centre.as_dvec3() - r.centre.as_dvec3();
+        let (dr2, cos_r) = (ur.length_squared(), r.normal.as_dvec3().dot(ur));
+        let at_point = model(cos, d2);
+        let f = if cos_r > 0.0 {
+            at_point * l.factor as f64 / model(cos_r / dr2.sqrt(), dr2)
         } else {
-            1.0
+            at_point
         };
-        let f = l.visibility as f64 * correction * cos / (PI * d2 + disk);
+        let f = l.visibility as f64 * f;
         for k in 0..3 {
             self.irradiance[k] += f * i[k];
         }
