@@ -16,7 +16,7 @@
 //! [`crate::mesh::hierarchy`]. The transfer is bounded with the
 //! distance between the nodes' bounding spheres and directions widened by their angular
 //! size, so a cluster link is only accepted where the whole power it could carry is small.
-//! The points' model is then corrected by the same model over the ends' parts
+//! The points' model is then corrected by the same model over the larger end's parts
 //! ([`refined_cluster_factor`]): a cluster's centre lies off its surfaces.
 
 use super::kernel;
@@ -246,7 +246,7 @@ fn unit_transfer(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<f64> {
     Some(a_r * a_s / (PI * (d as f64).powi(2) + a_s))
 }
 
-/// The ends' parts [`REFINED_LEVELS`] down: a cluster's descendants, a patch itself.
+/// A node's parts [`REFINED_LEVELS`] down: a cluster's descendants, a patch itself.
 fn parts(h: &Hierarchy, id: NodeId) -> ([NodeId; 4], usize) {
     let (mut out, mut len) = ([id; 4], 1);
     for _ in 0..REFINED_LEVELS {
@@ -272,8 +272,8 @@ fn parts(h: &Hierarchy, id: NodeId) -> ([NodeId; 4], usize) {
 pub const MOST_CORRECTION: f64 = 2.0;
 
 /// [`cluster_factor`], with the points' model of the whole corrected by that of its parts:
-/// scaled by the ratio of the unit-radiosity transfer summed over the ends' descendants
-/// two levels down to the ends' own. A cluster's centre lies off its surfaces (inside
+/// scaled by the ratio of the unit-radiosity transfer summed over the larger end's descendants
+/// two levels down to the whole's. A cluster's centre lies off its surfaces (inside
 /// a room's corner, between a table's top and legs), and the point model from there is off
 /// by several per cent at the distances where the oracle accepts a link, always the same
 /// way for a concave group; the parts' centres lie nearer their surfaces. The radiosity is
@@ -288,7 +288,14 @@ pub fn refined_cluster_factor(
 ) -> Option<f64> {
     let factor = cluster_factor(h, r, s, g);
     let whole = unit_transfer(h, r, s)?;
-    let ((rs, rl), (ss, sl)) = (parts(h, r), parts(h, s));
+    // The larger end's parts: the smaller end's offset matters less, and both ends' parts
+    // would cost sixteen pairs a link.
+    let whole_end = |id: NodeId| ([id; 4], 1);
+    let ((rs, rl), (ss, sl)) = if h.node(r).radius >= h.node(s).radius {
+        (parts(h, r), whole_end(s))
+    } else {
+        (whole_end(r), parts(h, s))
+    };
     let mut fine = 0.0;
     for &a in &rs[..rl] {
         for &b in &ss[..sl] {

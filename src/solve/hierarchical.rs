@@ -21,7 +21,7 @@
 //!   boundaries get small patches and open regions stay coarse;
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
 //!   bounding spheres. The link's factor, the ends taken as points, is corrected by the same
-//!   model over the ends' parts two levels down.
+//!   model over the larger end's parts two levels down.
 //!
 //! Where a solid stands on a polygon, the part of each patch under its footprint is left out:
 //! it counts in no area, and shadow rays from a receiver, some of which start under the
