@@ -277,16 +277,17 @@ pub const MOST_CORRECTION: f64 = 2.0;
 /// a room's corner, between a table's top and legs), and the point model from there is off
 /// by several per cent at the distances where the oracle accepts a link, always the same
 /// way for a concave group; the parts' centres lie nearer their surfaces. The radiosity is
-/// still taken from the whole (its lobe), so this corrects the geometry only. `None` where
-/// the parts' spheres overlap or the ratio passes [`MOST_CORRECTION`]: there the parts'
-/// model is no better than the whole's, and the plain factor stands.
-pub fn refined_cluster_factor(
-    h: &Hierarchy,
-    r: NodeId,
-    s: NodeId,
-    g: &PointCoupling,
-) -> Option<f64> {
+/// still taken from the whole (its lobe), so this corrects the geometry only. Where the
+/// parts' spheres overlap or the ratio passes [`MOST_CORRECTION`], the parts' model is no
+/// better than the whole's, and the plain factor stands.
+pub fn refined_cluster_factor(h: &Hierarchy, r: NodeId, s: NodeId, g: &PointCoupling) -> f64 {
     let factor = cluster_factor(h, r, s, g);
+    let ratio = parts_ratio(h, r, s).unwrap_or(1.0);
+    factor * ratio
+}
+
+/// The ratio of [`refined_cluster_factor`], where it applies.
+fn parts_ratio(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<f64> {
     let whole = unit_transfer(h, r, s)?;
     // The larger end's parts: the smaller end's offset matters less, and both ends' parts
     // would cost sixteen pairs a link.
@@ -303,10 +304,10 @@ pub fn refined_cluster_factor(
         }
     }
     if whole <= 0.0 {
-        return (fine <= 0.0).then_some(factor);
+        return None;
     }
     let ratio = fine / whole;
-    (ratio * MOST_CORRECTION >= 1.0 && ratio <= MOST_CORRECTION).then_some(factor * ratio)
+    (ratio * MOST_CORRECTION >= 1.0 && ratio <= MOST_CORRECTION).then_some(ratio)
 }
 
 /// A random point on a node's surfaces (area-uniform) and the normal there.
@@ -542,7 +543,7 @@ mod tests {
         let w = -g.direction;
         let seen = projected_area(&h, corner, w, &axis_weights(w)) as f64;
         let plain = cluster_factor(&h, panel, corner, &g) * seen;
-        let refined = refined_cluster_factor(&h, panel, corner, &g).unwrap() * seen;
+        let refined = refined_cluster_factor(&h, panel, corner, &g) * seen;
         // Measured: the whole's model +9.0 %, its parts' -0.5 %.
         assert!(plain / exact - 1.0 > 0.05, "{plain} vs {exact}");
         assert!(

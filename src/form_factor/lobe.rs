@@ -95,17 +95,14 @@ pub fn power(lobe: &Lobe) -> [f64; 3] {
     std::array::from_fn(|c| (lobe[0][c] / (COSINE[0] * Y00)) as f64)
 }
 
-/// The lobe's value toward `w` for a cluster that is flat about `normal` (see [`toward`]).
-fn flat(lobe: &Lobe, normal: Vec3, w: Vec3) -> [f64; 3] {
-    let cosine = normal.dot(w).max(0.0) as f64;
-    power(lobe).map(|p| p * cosine)
-}
-
 /// A cluster's lobe toward `w`: exact, `P max(0, n . w)`, where every cosine added shares the
 /// axis `normal`; the order-two expansion ([`eval`]) otherwise.
 pub fn toward(lobe: &Lobe, normal: Option<Vec3>, w: Vec3) -> [f64; 3] {
     match normal {
-        Some(n) => flat(lobe, n, w),
+        Some(n) => {
+            let cosine = n.dot(w).max(0.0) as f64;
+            power(lobe).map(|p| p * cosine)
+        }
         None => eval(lobe, w),
     }
 }

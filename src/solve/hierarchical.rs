@@ -522,9 +522,7 @@ impl<'a> Solver<'a> {
         }
         let factor = match old {
             Some(l) => l.factor,
-            None => link::refined_cluster_factor(&self.h, r, s, &g)
-                .unwrap_or_else(|| link::cluster_factor(&self.h, r, s, &g))
-                as f32,
+            None => link::refined_cluster_factor(&self.h, r, s, &g) as f32,
         };
         let mut visibility = old.map_or(UNKNOWN, |l| l.visibility);
         let mut changed = old.is_none();
@@ -646,21 +644,22 @@ impl<'a> Solver<'a> {
                 self.places[l.receiver as usize],
                 self.places[l.source as usize],
             );
-            let u = (sc - rc).normalize_or_zero();
+            // Only a cluster end needs the direction between the ends.
+            let u = || (sc - rc).normalize_or_zero();
             let i = if s_slot == NO_NODE {
                 self.b[l.source as usize]
             } else {
                 let s = s_slot as usize;
-                lobe::toward(&self.lobes[s], self.h.clusters[s].normal, -u)
+                lobe::toward(&self.lobes[s], self.h.clusters[s].normal, -u())
             };
             if r_slot == NO_NODE {
                 add_scaled(&mut self.gathered[l.receiver as usize], c, i);
             } else if let Some(n) = self.h.clusters[r_slot as usize].normal {
                 // A flat cluster takes in its patches' own irradiance, exactly.
-                let cosine = c * n.dot(u).max(0.0) as f64;
+                let cosine = c * n.dot(u()).max(0.0) as f64;
                 add_scaled(&mut self.gathered[l.receiver as usize], cosine, i);
             } else {
-                lobe::add_cosine(&mut self.binned[r_slot as usize], u, i.map(|x| c * x));
+                lobe::add_cosine(&mut self.binned[r_slot as usize], u(), i.map(|x| c * x));
             }
         }
     }
