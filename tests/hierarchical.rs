@@ -40,7 +40,7 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
         .map(|b| (b[0] as f64 / expected - 1.0).abs())
         .fold(0.0, f64::max);
     let e = &out.report.solve.energy;
-    // Measured: mean +0.02 %, worst vertex 7.1 % (on the cube's edges). A third of the
+    // Measured: mean -0.05 %, worst vertex 7.1 % (on the cube's edges). A third of the
     // light crosses cluster links. Before their points' model was corrected by the
     // clusters' parts: +0.43 % and 7.8 % (links from clusters spanning an edge of the cube
     // were 5.9 % high), and +0.49 % once flat clusters' lobes were exact, the order-two
@@ -48,7 +48,7 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
     // disks: +0.94 %. The bound is 0.5 %.
     assert!(mean.abs() < 3e-3, "mean radiosity off by {mean}");
     assert!(worst < 0.08, "a display vertex is off by {worst}");
-    // Closed: all that is emitted is absorbed (measured +0.04 %). The link sums' own error,
+    // Closed: all that is emitted is absorbed (measured -0.09 %). The link sums' own error,
     // reported as escaped light, is larger (measured 4.3 %).
     assert!((e.absorbed[0] / e.emitted[0] - 1.0).abs() < 0.02, "{e:?}");
     assert!(e.escaped[0] < 0.06 * e.emitted[0], "{e:?}");
@@ -156,13 +156,13 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
         .map(|(x, y)| (y / x - 1.0).abs())
         .fold(0.0, f64::max);
     // Measured: the leaves' means agree within 16 % (lowest on the block faces, whose leaves
-    // along the floor come out dark); the gathered display scores 2.3 % on the probes
-    // against the dense solver's 1.2 % (3.0 % when the blocks' footprints were not left out
-    // of the floor's leaves, 4.0 % when links also gathered from split sources' averages
-    // rather than their children).
+    // along the floor come out dark); the gathered display scores 1.50 % on the probes
+    // against the dense solver's 1.2 %. Without the sources' first moments 2.34 % (ceiling
+    // 2.2 % low), without the blocks' footprints left out of the floor's leaves 3.0 %, and
+    // with links gathering from split sources' averages rather than their children 4.0 %.
     assert!(worst < 0.2, "surface means differ by {worst}");
     let score = evaluate::score(&hier.lit, &probes, Matching::default());
-    assert!(score.overall.rel_rms < 0.03, "{}", score.overall.rel_rms);
+    assert!(score.overall.rel_rms < 0.02, "{}", score.overall.rel_rms);
     let h = hier.report.hierarchy.as_ref().unwrap();
     assert!(h.leaves > 1000 && h.links > h.leaves, "{h:?}");
 }
@@ -192,8 +192,9 @@ fn the_closed_room_absorbs_what_it_emits() {
     let out = run(&generate::room(1_000), &hierarchical(1));
     let e = &out.report.solve.energy;
     let ratio = e.absorbed[0] / e.emitted[0];
-    // Measured: 0.957 (0.943 before cluster links' points' model was corrected by their
-    // parts and flat clusters' lobes were made exact). The rest is lost where it should be: on the backs of the light
+    // Measured: 0.972 (0.957 before the sources' first moments were gathered, 0.943 before
+    // cluster links' points' model was corrected by their parts and flat clusters' lobes
+    // were made exact). The rest is lost where it should be: on the backs of the light
     // panels, one-sided and so black, that hang 1 mm below the ceiling (the ceiling's link
     // sums are 7 % short), and in leaves straddling the tables' contact lines.
     assert!(

@@ -104,6 +104,19 @@ fn clip_to_hemisphere(
     count
 }
 
+/// Gradient with respect to the source point `y` (unit normal `ny`) of the point-to-point
+/// kernel `K = (n . d)(-ny . d) / (pi |d|^4)`, `d = y - x`, that (`x`, `n`) receives by: how
+/// the light from a point of a source changes as the point moves. Zero where either side
+/// faces away.
+pub fn point_kernel_gradient(x: DVec3, n: DVec3, y: DVec3, ny: DVec3) -> DVec3 {
+    let d = y - x;
+    let (a, b, q) = (n.dot(d), -ny.dot(d), d.length_squared());
+    if a <= 0.0 || b <= 0.0 {
+        return DVec3::ZERO;
+    }
+    ((b * n - a * ny) - (4.0 * a * b / q) * d) / (PI * q * q)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -190,5 +203,27 @@ mod tests {
             })
             .sum();
         assert!((total - 1.0).abs() < 1e-12, "{total}");
+    }
+
+    #[test]
+    fn the_point_kernels_gradient_matches_its_differences() {
+        let (x, n) = (DVec3::new(0.1, -0.2, 0.0), DVec3::Z);
+        let ny = DVec3::new(0.3, 0.1, -1.0).normalize();
+        let y = DVec3::new(0.4, 0.3, 1.5);
+        let k = |y: DVec3| {
+            let d = y - x;
+            n.dot(d) * -ny.dot(d) / (PI * d.length_squared().powi(2))
+        };
+        let g = point_kernel_gradient(x, n, y, ny);
+        let h = 1e-5;
+        for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
+            let diff = (k(y + h * axis) - k(y - h * axis)) / (2.0 * h);
+            assert!(
+                (g.dot(axis) - diff).abs() < 1e-6 * g.length(),
+                "{g} vs {diff}"
+            );
+        }
+        // Facing away: no light, and none gained by moving a little.
+        assert_eq!(point_kernel_gradient(x, -n, y, ny), DVec3::ZERO);
     }
 }

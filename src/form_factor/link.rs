@@ -133,6 +133,36 @@ pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
     }
 }
 
+/// Receiver points nearer a source's centre than this many of its radii see its radiosity's
+/// variation too closely for the kernel's gradient at the centre to carry it.
+const MOMENT_REACH: f64 = 1.0;
+
+/// The kernel's gradient at the centre of patch source `s`, averaged over the receiver `r`
+/// with [`PatchEstimate::factor`]'s rule: what turns the first moment `M_S` of the source's
+/// radiosity about its centre into the irradiance its variation adds,
+/// `int_S K B dy - F_RS B_S ≈ grad_y K(x_R, c_S) . M_S`. `None` for a leaf source, which
+/// varies not at all, and where a receiver point lies within [`MOMENT_REACH`] radii of the
+/// source's centre.
+pub fn moment_gradient(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<DVec3> {
+    let (rn, sn) = (h.node(r), h.node(s));
+    if !(rn.is_patch() && sn.is_patch()) || sn.is_leaf() {
+        return None;
+    }
+    let (points, len) = receiver_points(h, r);
+    let (y, ny, n) = (
+        sn.centre.as_dvec3(),
+        sn.normal.as_dvec3(),
+        rn.normal.as_dvec3(),
+    );
+    let reach = MOMENT_REACH * sn.radius as f64;
+    if points[..len].iter().any(|p| p.distance(y) < reach) {
+        return None;
+    }
+    let g = |p: DVec3| kernel::point_kernel_gradient(p, n, y, ny);
+    let corners: DVec3 = points[1..len].iter().map(|&p| g(p)).sum();
+    Some(0.5 * (g(points[0]) + corners / (len - 1) as f64))
+}
+
 /// The point of a convex polygon nearest to `p`: the nearest over its fan of triangles.
 fn closest_point(corners: &[DVec3], p: DVec3) -> DVec3 {
     (1..corners.len() - 1)
@@ -583,5 +613,62 @@ mod tests {
         let mut sorted = parts.clone();
         sorted.sort_by(f64::total_cmp);
         assert!(sorted[2] + sorted[3] > 0.6 * sum, "{parts:?}");
+    }
+
+    #[test]
+    fn a_sources_first_moment_carries_its_variation() {
+        // A unit floor facing up, and a unit square 2 m above and beside it facing down,
+        // split into 16 leaves whose radiosity rises across it, B = 1 + 2 x: what the floor
+        // gathers from the leaves, against the source's mean with and without its moment.
+        let (mut b, m) = crate::scene::unit_square_builder();
+        let (x0, z) = (0.5, 2.0);
+        b.face(
+            "source",
+            vec![
+                Vec3::new(x0, 0.0, z),
+                Vec3::new(x0, 1.0, z),
+                Vec3::new(x0 + 1.0, 1.0, z),
+                Vec3::new(x0 + 1.0, 0.0, z),
+            ],
+            m,
+        );
+        let scene = b.build().unwrap();
+        let mut h = Hierarchy::new(&scene);
+        let (floor, source) = (0, 1);
+        assert!(h.node(floor).normal.z > 0.99 && h.node(source).normal.z < -0.99);
+        let first = h.subdivide(source);
+        let leaves: Vec<NodeId> = (first..first + 4)
+            .flat_map(|c| {
+                let k = h.subdivide(c);
+                k..k + 4
+            })
+            .collect();
+        let radiosity = |id: NodeId| 1.0 + 2.0 * (h.node(id).centre.x - x0) as f64;
+        let exact: f64 = (factors(&h, floor, leaves.iter().copied()).iter())
+            .zip(&leaves)
+            .map(|(f, &l)| f * radiosity(l))
+            .sum();
+        let s = h.node(source);
+        let mean: f64 = leaves.iter().map(|&l| radiosity(l)).sum::<f64>() / 16.0;
+        let moment: DVec3 = (leaves.iter())
+            .map(|&l| {
+                let n = h.node(l);
+                (n.centre - s.centre).as_dvec3() * (n.area as f64 * (radiosity(l) - mean))
+            })
+            .sum();
+        let plain = patch_estimate(&h, floor, source).factor * mean;
+        let g = moment_gradient(&h, floor, source).expect("far enough");
+        let corrected = plain + g.dot(moment);
+        // Measured: the mean alone is 3.0 % high (the source's bright side is the farther),
+        // with the moment 0.37 % low. At half the height, 8.0 % and 2.6 %: what is left is
+        // the kernel's curvature over the source, which grows as it comes near.
+        let (e_plain, e_corrected) = (plain / exact - 1.0, corrected / exact - 1.0);
+        assert!(e_plain > 0.02, "{e_plain}");
+        assert!(
+            e_corrected.abs() < 0.2 * e_plain,
+            "{e_corrected} vs {e_plain}"
+        );
+        // A leaf has no variation to carry.
+        assert!(moment_gradient(&h, floor, leaves[0]).is_none());
     }
 }

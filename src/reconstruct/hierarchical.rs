@@ -8,7 +8,10 @@
 //! the links of every patch that contains `x` evaluated at `x` itself: the closed-form
 //! point-to-polygon kernel for patch sources, the point formula for cluster sources, and
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
-//! visible cast their shadow rays again from `x`.
+//! visible cast their shadow rays again from `x`. A patch source near `x` for its size is
+//! taken from its children; one that is split below the level it is taken at adds its
+//! variation to first order, `grad_y K(x, c_S) . M_S`, with `M_S` the first moment of its
+//! radiosity about its centre.
 
 use crate::form_factor::link::{self, Link};
 use crate::form_factor::sample::Rng;
@@ -210,8 +213,16 @@ impl Gather<'_> {
         };
         self.out.seen += f * v;
         let b = solution.radiosity[id as usize];
+        // How the source's radiosity varies below this node, to first order (see the
+        // module documentation).
+        let g = if s.is_leaf() {
+            DVec3::ZERO
+        } else {
+            kernel::point_kernel_gradient(point.x, point.normal, s.centre.as_dvec3(), normal)
+        };
+        let m = solution.moment(id);
         for k in 0..3 {
-            self.irradiance[k] += f * v * b[k];
+            self.irradiance[k] += v * (f * b[k] + g.dot(m[k].as_dvec3()));
         }
     }
 }

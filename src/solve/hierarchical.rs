@@ -31,7 +31,16 @@
 //! refine again until hardly any link changes. The final sweeps then gather each link
 //! between patches from its source's children where the source is split:
 //! `F_RS B_S -> sum_k F_RS_k B_k`, the same geometry with the light taken from where it
-//! leaves the source.
+//! leaves the source. Below the level a source is gathered at, its radiosity's variation
+//! is added to first order: with `M_S = int_S (B - B_S)(y - c_S) dy` its first moment about
+//! its centre, pulled up from the leaves,
+//!
+//! ```text
+//! int_S K(x, y) B(y) dy ≈ F(x -> S) B_S + grad_y K(x, c_S) . M_S,
+//! ```
+//!
+//! for receivers at least the source's radius from its centre, where the point kernel `K`
+//! is near enough to linear over it.
 
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
 use crate::form_factor::link::{self, Link, UNKNOWN};
@@ -126,6 +135,8 @@ pub struct HierarchicalSolution {
     link_start: Vec<u32>,
     /// Radiosity of every patch node (area average for inner nodes), W/m^2.
     pub radiosity: Vec<[f64; 3]>,
+    /// First moment of every patch's radiosity about its centre (see [`Solver::moment`]).
+    moments: Vec<[Vec3; 3]>,
     /// Clusters' projected power `sum B A max(0, n . w)` as lobes, W.
     cluster_lobes: Vec<Lobe>,
     /// Irradiance each patch root receives through the clusters above it, W/m^2.
@@ -154,6 +165,13 @@ struct Solver<'a> {
     exitance: Vec<[f64; 3]>,
     /// Per node: radiosity (patches).
     b: Vec<[f64; 3]>,
+    /// Per patch, per channel: the first moment of its radiosity about its centre,
+    /// `M = int (B - B_mean)(y - c) dy` over its visible part, W m (0 for leaves, which are
+    /// uniform).
+    moment: Vec<[Vec3; 3]>,
+    /// The final links whose source's variation is gathered: the link's index among the
+    /// links swept and [`link::moment_gradient`] (empty until the final sweeps).
+    gradients: Vec<(u32, Vec3)>,
     /// Per cluster: power along the six axes, an upper bound for the oracle.
     power: Vec<[[f64; 3]; 6]>,
     /// Per cluster: projected power `sum B A max(0, n . w)` as a lobe, what is gathered.
@@ -233,6 +251,8 @@ impl<'a> Solver<'a> {
             reflectance,
             exitance,
             b: vec![[0.0; 3]; n],
+            moment: vec![[Vec3::ZERO; 3]; n],
+            gradients: Vec::new(),
             power: vec![[[0.0; 3]; 6]; clusters],
             gathered: vec![[0.0; 3]; n],
             lobes: vec![Lobe::default(); clusters],
@@ -312,6 +332,7 @@ impl<'a> Solver<'a> {
             let parent = self.b[id as usize];
             for c in first..first + 4 {
                 self.b.push(parent);
+                self.moment.push([Vec3::ZERO; 3]);
                 self.gathered.push([0.0; 3]);
                 self.total.push([0.0; 3]);
                 let u = self.uncovered_part(c);
@@ -664,6 +685,16 @@ impl<'a> Solver<'a> {
         }
     }
 
+    /// What the final links' sources' variation adds: `V grad_y K . M_S` per channel.
+    fn gather_variation(&mut self, links: &[Link]) {
+        for &(k, g) in &self.gradients {
+            let l = &links[k as usize];
+            let (m, v) = (&self.moment[l.source as usize], l.visibility);
+            let i = std::array::from_fn(|c| (v * g.dot(m[c])) as f64);
+            add_scaled(&mut self.gathered[l.receiver as usize], 1.0, i);
+        }
+    }
+
     /// Push: carries irradiance down to every patch (`total`). Lobes gathered by clusters
     /// are evaluated at each patch root's normal, or once at a flat cluster's, whose
     /// irradiance then comes down as `down` with its own.
@@ -748,6 +779,7 @@ impl<'a> Solver<'a> {
             } else {
                 plain.map(|x| x / area.max(1e-300))
             };
+            self.moment[id as usize] = self.moment_of_children(id);
             (change, value)
         } else {
             let slot = n.children as usize;
@@ -778,6 +810,28 @@ impl<'a> Solver<'a> {
             self.lobes[slot] = lobe;
             (change, value)
         }
+    }
+
+    /// The first moment of patch `id`'s radiosity about its centre from its children's, by
+    /// the parallel-axis rule `M = sum_k M_k + A_k (B_k - B)(c_k - c)`. A buried child,
+    /// which emits nothing and whose link visibility already counts it as unseen, adds
+    /// nothing.
+    fn moment_of_children(&self, id: NodeId) -> [Vec3; 3] {
+        let n = self.h.node(id);
+        let (centre, mean) = (n.centre, self.b[id as usize]);
+        let mut moment = [Vec3::ZERO; 3];
+        for c in self.h.children(id) {
+            if self.visible[c as usize] == 0.0 {
+                continue;
+            }
+            let child = self.h.node(c);
+            let offset = (child.centre - centre) * child.area;
+            let b = self.b[c as usize];
+            for k in 0..3 {
+                moment[k] += self.moment[c as usize][k] + offset * (b[k] - mean[k]) as f32;
+            }
+        }
+        moment
     }
 
     /// Marks the buried leaves: those that see less than [`BURIED_FRACTION`] of what their
@@ -830,6 +884,7 @@ impl<'a> Solver<'a> {
     /// the relative change of the leaves' radiosity.
     fn sweep(&mut self, links: &[Link], extrapolate: f64) -> f64 {
         self.gather(links);
+        self.gather_variation(links);
         let top = self.h.top;
         self.push(top, [0.0; 3], Lobe::default());
         let (change, value) = self.pull(top, Some(extrapolate));
@@ -904,6 +959,7 @@ impl<'a> Solver<'a> {
             self.lobes.clone(),
             self.from_clusters.clone(),
         );
+        let moment = self.moment.clone();
         self.b.iter_mut().for_each(|x| *x = [1.0; 3]);
         self.pull(self.h.top, None);
         self.gather(links);
@@ -917,6 +973,7 @@ impl<'a> Solver<'a> {
             }
         }
         self.b = b;
+        self.moment = moment;
         self.power = power;
         self.lobes = lobes;
         self.from_clusters = from;
@@ -986,6 +1043,12 @@ pub fn solve(
     // Sorted by receiver (as the solution keeps them), the final sweeps write the
     // irradiance in order.
     links.sort_unstable_by_key(|l| (l.receiver, l.source));
+    s.gradients = (links.iter().enumerate())
+        .filter_map(|(k, l)| {
+            let g = link::moment_gradient(&s.h, l.receiver, l.source)?;
+            Some((k as u32, g.as_vec3()))
+        })
+        .collect();
     iterations += s.solve(
         &links,
         solver.tolerance,
@@ -1009,6 +1072,8 @@ pub fn solve(
     let bytes = s.h.bytes()
         + (links.capacity() * std::mem::size_of::<Link>()) as u64
         + (s.b.capacity() * 24 * 3) as u64
+        + (s.moment.capacity() * std::mem::size_of::<[Vec3; 3]>()) as u64
+        + (s.gradients.capacity() * std::mem::size_of::<(u32, Vec3)>()) as u64
         + (s.power.capacity() * std::mem::size_of::<[[f64; 3]; 6]>()) as u64
         + (s.lobes.capacity() * std::mem::size_of::<Lobe>() * 2) as u64;
     let report = HierarchyReport {
@@ -1038,6 +1103,7 @@ pub fn solve(
         links,
         link_start,
         radiosity: s.b,
+        moments: s.moment,
         cluster_lobes: s.lobes,
         from_clusters: s.from_clusters,
         reflectance: s.reflectance,
@@ -1060,6 +1126,13 @@ impl HierarchicalSolution {
         let slot = self.hierarchy.node(id).children as usize;
         let normal = self.hierarchy.clusters[slot].normal;
         lobe::toward(&self.cluster_lobes[slot], normal, w)
+    }
+
+    /// The first moment of patch `id`'s radiosity about its centre, per channel,
+    /// `int (B - B_mean)(y - c) dy`, W m: how it varies below the node, to first order (zero
+    /// for leaves).
+    pub fn moment(&self, id: NodeId) -> [Vec3; 3] {
+        self.moments[id as usize]
     }
 
     /// Irradiance a patch root receives through the clusters above it, W/m^2.
