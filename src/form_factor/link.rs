@@ -135,7 +135,7 @@ pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
 
 /// Receiver points nearer a source's centre than this many of its radii see its radiosity's
 /// variation too closely for the kernel's gradient at the centre to carry it.
-const MOMENT_REACH: f64 = 1.0;
+pub const MOMENT_REACH: f64 = 1.0;
 
 /// The kernel's gradient at the centre of patch source `s`, averaged over the receiver `r`
 /// with [`PatchEstimate::factor`]'s rule: what turns the first moment `M_S` of the source's
