@@ -156,8 +156,9 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
         .map(|(x, y)| (y / x - 1.0).abs())
         .fold(0.0, f64::max);
     // Measured: the leaves' means agree within 16 % (lowest on the block faces, whose leaves
-    // along the floor come out dark); the gathered display scores 1.50 % on the probes
-    // against the dense solver's 1.2 %. Without the sources' first moments 2.34 % (ceiling
+    // along the floor come out dark); the gathered display scores 1.54 % on the probes
+    // against the dense solver's 1.2 % (1.50 % with near sources taken from their children
+    // down to three radii, not 1.5). Without the sources' first moments 2.34 % (ceiling
     // 2.2 % low), without the blocks' footprints left out of the floor's leaves 3.0 %, and
     // with links gathering from split sources' averages rather than their children 4.0 %.
     assert!(worst < 0.2, "surface means differ by {worst}");

@@ -104,6 +104,18 @@ fn clip_to_hemisphere(
     count
 }
 
+/// The point-to-point kernel `K = (n . d)(-ny . d) / (pi |d|^4)`, `d = y - x`, between
+/// (`x`, `n`) and a source point `y` of unit normal `ny`: the factor per unit source area
+/// far from the source. Zero where either side faces away.
+pub fn point_kernel(x: DVec3, n: DVec3, y: DVec3, ny: DVec3) -> f64 {
+    let d = y - x;
+    let (a, b) = (n.dot(d), -ny.dot(d));
+    if a <= 0.0 || b <= 0.0 {
+        return 0.0;
+    }
+    a * b / (PI * d.length_squared().powi(2))
+}
+
 /// Gradient with respect to the source point `y` (unit normal `ny`) of the point-to-point
 /// kernel `K = (n . d)(-ny . d) / (pi |d|^4)`, `d = y - x`, that (`x`, `n`) receives by: how
 /// the light from a point of a source changes as the point moves. Zero where either side
@@ -210,10 +222,7 @@ mod tests {
         let (x, n) = (DVec3::new(0.1, -0.2, 0.0), DVec3::Z);
         let ny = DVec3::new(0.3, 0.1, -1.0).normalize();
         let y = DVec3::new(0.4, 0.3, 1.5);
-        let k = |y: DVec3| {
-            let d = y - x;
-            n.dot(d) * -ny.dot(d) / (PI * d.length_squared().powi(2))
-        };
+        let k = |y: DVec3| point_kernel(x, n, y, ny);
         let g = point_kernel_gradient(x, n, y, ny);
         let h = 1e-5;
         for axis in [DVec3::X, DVec3::Y, DVec3::Z] {

@@ -8,10 +8,12 @@
 //! the links of every patch that contains `x` evaluated at `x` itself: the closed-form
 //! point-to-polygon kernel for patch sources, the point formula for cluster sources, and
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
-//! visible cast their shadow rays again from `x`. A patch source near `x` for its size is
-//! taken from its children; one that is split below the level it is taken at adds its
-//! variation to first order, `grad_y K(x, c_S) . M_S`, with `M_S` the first moment of its
-//! radiosity about its centre.
+//! visible cast their shadow rays again from `x`. A patch source split below the level it is
+//! taken at adds how its radiosity varies about its mean `B_S`, to first order: far from
+//! `x`, `grad_y K(x, c_S) . M_S` with `M_S` the first moment of its radiosity about its
+//! centre `c_S`; nearer (within three radii), the same expanded about its children's
+//! centres, `sum_k A_k K(x, c_k) (B_k - B_S) + grad_y K(x, c_k) . M_k`; nearer still
+//! (within 1.5 radii), it is taken from its children.
 
 use crate::form_factor::link::{self, Link};
 use crate::form_factor::sample::Rng;
@@ -22,9 +24,13 @@ use crate::visibility::Visibility;
 use glam::DVec3;
 use std::f64::consts::PI;
 
+/// Sources nearer the point than this many times their radius take their variation from
+/// their children's radiosity and moments rather than from their own moment.
+const NEAR: f64 = 3.0;
+
 /// Sources nearer the point than this many times their radius are taken from their
 /// children.
-const NEAR: f64 = 3.0;
+const NEAREST: f64 = 1.5;
 
 /// A point on a surface.
 #[derive(Clone, Copy, Debug)]
@@ -182,7 +188,8 @@ impl Gather<'_> {
     fn patch(&mut self, id: NodeId, v: f32) {
         let (solution, point) = (self.solution, self.point);
         let s = solution.hierarchy.node(id);
-        if !s.is_leaf() && point.x.distance(s.centre.as_dvec3()) < NEAR * s.radius as f64 {
+        let distance = point.x.distance(s.centre.as_dvec3()) / s.radius as f64;
+        if !s.is_leaf() && distance < NEAREST {
             for c in s.children..s.children + 4 {
                 self.patch(c, v);
             }
@@ -213,16 +220,44 @@ impl Gather<'_> {
         };
         self.out.seen += f * v;
         let b = solution.radiosity[id as usize];
-        // How the source's radiosity varies below this node, to first order (see the
-        // module documentation).
-        let g = if s.is_leaf() {
-            DVec3::ZERO
+        let variation = if s.is_leaf() {
+            [0.0; 3]
+        } else if distance < NEAR {
+            self.children_variation(id, b)
         } else {
-            kernel::point_kernel_gradient(point.x, point.normal, s.centre.as_dvec3(), normal)
+            let g =
+                kernel::point_kernel_gradient(point.x, point.normal, s.centre.as_dvec3(), normal);
+            solution.moment(id).map(|m| g.dot(m.as_dvec3()))
         };
-        let m = solution.moment(id);
         for k in 0..3 {
-            self.irradiance[k] += v * (f * b[k] + g.dot(m[k].as_dvec3()));
+            self.irradiance[k] += v * (f * b[k] + variation[k]);
         }
+    }
+
+    /// What the variation of patch `id`'s radiosity about its mean `b` adds at the point,
+    /// expanded about its children's centres: `sum_k A_k K(x, c_k) (B_k - b) + grad_y K(x,
+    /// c_k) . M_k`, the point kernel serving for each child's share of the difference. Near
+    /// a source for its size this is what its own first moment misses (the kernel bends
+    /// across it), at four point kernels rather than the four polygon kernels and rays of
+    /// taking it from its children. Buried children have no part in either.
+    fn children_variation(&self, id: NodeId, b: [f64; 3]) -> [f64; 3] {
+        let (solution, point) = (self.solution, self.point);
+        let h = &solution.hierarchy;
+        let normal = h.node(id).normal.as_dvec3();
+        let mut sum = [0.0; 3];
+        for c in h.children(id) {
+            if solution.is_buried(c) {
+                continue;
+            }
+            let child = h.node(c);
+            let y = child.centre.as_dvec3();
+            let share = child.area as f64 * kernel::point_kernel(point.x, point.normal, y, normal);
+            let g = kernel::point_kernel_gradient(point.x, point.normal, y, normal);
+            let (bc, m) = (solution.radiosity[c as usize], solution.moment(c));
+            for k in 0..3 {
+                sum[k] += share * (bc[k] - b[k]) + g.dot(m[k].as_dvec3());
+            }
+        }
+        sum
     }
 }

@@ -137,6 +137,8 @@ pub struct HierarchicalSolution {
     pub radiosity: Vec<[f64; 3]>,
     /// First moment of every patch's radiosity about its centre (see [`Solver::moment`]).
     moments: Vec<[Vec3; 3]>,
+    /// Area of every node that sees the scene, m^2 (0 for leaves buried under a solid).
+    visible: Vec<f32>,
     /// Clusters' projected power `sum B A max(0, n . w)` as lobes, W.
     cluster_lobes: Vec<Lobe>,
     /// Irradiance each patch root receives through the clusters above it, W/m^2.
@@ -1104,6 +1106,7 @@ pub fn solve(
         link_start,
         radiosity: s.b,
         moments: s.moment,
+        visible: s.visible,
         cluster_lobes: s.lobes,
         from_clusters: s.from_clusters,
         reflectance: s.reflectance,
@@ -1133,6 +1136,12 @@ impl HierarchicalSolution {
     /// for leaves).
     pub fn moment(&self, id: NodeId) -> [Vec3; 3] {
         self.moments[id as usize]
+    }
+
+    /// Whether patch `id` lies wholly under a solid standing on its surface, so that it
+    /// neither emits nor reflects: the part its parent's radiosity and moment leave out.
+    pub fn is_buried(&self, id: NodeId) -> bool {
+        self.visible[id as usize] == 0.0
     }
 
     /// Irradiance a patch root receives through the clusters above it, W/m^2.
