@@ -235,4 +235,21 @@ mod tests {
         // Facing away: no light, and none gained by moving a little.
         assert_eq!(point_kernel_gradient(x, -n, y, ny), DVec3::ZERO);
     }
+
+    #[test]
+    fn the_point_kernel_is_a_far_polygons_factor_per_area() {
+        // A 0.1 m square 2 m above a point, tilted: the point formula is within (size /
+        // distance)^2 of the exact factor.
+        let x = DVec3::new(0.3, -0.2, 0.0);
+        let square = unit_square_at(2.0)
+            .map(|p| 0.1 * (p - DVec3::new(0.5, 0.5, 2.0)) + DVec3::new(0.5, 0.5, 2.0));
+        let centre = DVec3::new(0.5, 0.5, 2.0);
+        let exact = point_to_polygon(x, DVec3::Z, &square, -DVec3::Z);
+        let point = 0.01 * point_kernel(x, DVec3::Z, centre, -DVec3::Z);
+        assert!(
+            (point / exact - 1.0).abs() < (0.1f64 / 2.0).powi(2),
+            "{point} vs {exact}"
+        );
+        assert_eq!(point_kernel(x, -DVec3::Z, centre, -DVec3::Z), 0.0);
+    }
 }
