@@ -210,6 +210,16 @@ impl Overrides {
                 return Err(format!("{name} must be at least 1"));
             }
         }
+        if let Some(n) = self.shadow_rays.filter(|&n| n > MAX_SHADOW_RAYS) {
+            return Err(format!(
+                "shadow_rays must be at most {MAX_SHADOW_RAYS}, not {n}"
+            ));
+        }
+        if let Some(n) = self.receiver_points.filter(|&n| n > MAX_RECEIVER_POINTS) {
+            return Err(format!(
+                "receiver_points must be at most {MAX_RECEIVER_POINTS}, not {n}"
+            ));
+        }
         if let Some(n) = self.adapt.filter(|&n| n > MAX_ADAPTIVE_PASSES) {
             return Err(format!(
                 "adapt must be at most {MAX_ADAPTIVE_PASSES} passes, not {n}"
@@ -328,6 +338,39 @@ pub struct AdaptivePass {
 /// Most adaptive refinement passes a run accepts: each may multiply the element count.
 pub const MAX_ADAPTIVE_PASSES: usize = 8;
 
+/// Most shadow rays a run accepts per element pair, link or display vertex and source: the
+/// probe error stops falling long before (the reference preset takes 4, the display 16),
+/// and every ray costs time.
+pub const MAX_SHADOW_RAYS: usize = 4096;
+
+/// Most receiver points a run accepts along an element's side (`N x N` in all): the kernel
+/// is evaluated at each for every source.
+pub const MAX_RECEIVER_POINTS: usize = 32;
+
+/// Refuses the ray and quadrature counts that would make a run take days for no gain in
+/// accuracy, naming the setting and its limit.
+fn check_counts(settings: &Settings) -> Result<(), Error> {
+    let rays = [
+        ("form factors", settings.form_factors.shadow_rays),
+        ("display", settings.reconstruct.shadow_rays),
+        ("hierarchy", settings.hierarchy.shadow_rays),
+    ];
+    for (stage, n) in rays {
+        if n > MAX_SHADOW_RAYS {
+            return Err(Error::Settings(format!(
+                "{n} shadow rays ({stage}) is more than the {MAX_SHADOW_RAYS} a run accepts (the presets take 4, and 16 for the display)"
+            )));
+        }
+    }
+    let n = settings.form_factors.receiver_points;
+    if n > MAX_RECEIVER_POINTS {
+        return Err(Error::Settings(format!(
+            "{n} receiver points a side is more than the {MAX_RECEIVER_POINTS} a run accepts; refine the mesh (--elements) instead"
+        )));
+    }
+    Ok(())
+}
+
 /// What a run did, stage by stage.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Report {
@@ -432,6 +475,7 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
         },
         ..settings.clone()
     };
+    check_counts(settings)?;
     if settings.adaptive_passes > MAX_ADAPTIVE_PASSES {
         return Err(Error::Settings(format!(
             "at most {MAX_ADAPTIVE_PASSES} adaptive passes, not {}",
@@ -955,5 +999,43 @@ mod tests {
         // A closed room (normals cancel) is seen from -z with +y up.
         let camera = default_camera(&crate::scene::cornell_box());
         assert!(camera.eye.z < 0.0 && camera.up == Vec3::Y, "{camera:?}");
+    }
+
+    #[test]
+    fn absurd_ray_and_point_counts_are_refused_before_any_work() {
+        let (b, _) = crate::scene::unit_square_builder();
+        let scene = b.build().unwrap();
+        let progress = Progress::none();
+        let cases: [(&str, fn(&mut Settings)); 3] = [
+            ("shadow rays (display)", |s| {
+                s.reconstruct.shadow_rays = 1 << 40
+            }),
+            ("shadow rays (hierarchy)", |s| {
+                s.hierarchy.shadow_rays = 5000
+            }),
+            ("receiver points", |s| {
+                s.form_factors.receiver_points = 100_000
+            }),
+        ];
+        for (what, change) in cases {
+            let mut settings = Settings::default();
+            change(&mut settings);
+            let err = run(&scene, &settings, &progress).err().expect(what);
+            assert!(
+                matches!(&err, Error::Settings(m) if m.contains(what)),
+                "{what}: {err}"
+            );
+        }
+        // At the limits the run goes ahead.
+        let mut settings = Settings::preset(Quality::Preview);
+        settings.hierarchy.shadow_rays = MAX_SHADOW_RAYS;
+        settings.form_factors.receiver_points = 2;
+        assert!(run(&scene, &settings, &progress).is_ok());
+        // Scene files and the command line are told which setting it is.
+        let overrides = Overrides {
+            shadow_rays: Some(MAX_SHADOW_RAYS + 1),
+            ..Overrides::default()
+        };
+        assert!(overrides.validate().unwrap_err().contains("shadow_rays"));
     }
 }
