@@ -1006,7 +1006,8 @@ mod tests {
         let (b, _) = crate::scene::unit_square_builder();
         let scene = b.build().unwrap();
         let progress = Progress::none();
-        let cases: [(&str, fn(&mut Settings)); 3] = [
+        type Change = fn(&mut Settings);
+        let cases: [(&str, Change); 3] = [
             ("shadow rays (display)", |s| {
                 s.reconstruct.shadow_rays = 1 << 40
             }),
