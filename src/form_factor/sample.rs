@@ -92,17 +92,30 @@ pub fn receiver_points(corners: &[DVec3], m: usize, out: &mut Vec<(DVec3, f64)>)
 /// `k = ceil(sqrt(count))`, visited in a random order so that any prefix is spread out).
 pub fn stratified_points(corners: &[DVec3], count: usize, rng: &mut Rng, out: &mut Vec<DVec3>) {
     out.clear();
-    let k = (count as f64).sqrt().ceil() as usize;
+    // The smallest k with k^2 >= count (integers: `ceil` is a library call on the baseline
+    // target, and this runs for every shadow-ray batch).
+    let k = (1..).find(|k| k * k >= count).unwrap_or(1);
     let strata = k * k;
     // Random offset and odd stride make a permutation of the strata.
     let start = (rng.next_u64() % strata as u64) as usize;
     let stride = largest_coprime_stride(strata, rng);
-    for s in 0..count {
-        let cell = (start + s * stride) % strata;
-        let (i, j) = (cell % k, cell / k);
+    // The stratum `start + s * stride (mod k^2)` as base-k digits (i, j), stepped without
+    // division.
+    let (mut i, mut j) = (start % k, start / k);
+    let (si, sj) = (stride % k, stride / k);
+    for _ in 0..count {
         let u = (i as f64 + rng.next_f64()) / k as f64;
         let v = (j as f64 + rng.next_f64()) / k as f64;
         out.push(map_to_element(corners, u, v));
+        i += si;
+        j += sj;
+        if i >= k {
+            i -= k;
+            j += 1;
+        }
+        if j >= k {
+            j -= k;
+        }
     }
 }
 
