@@ -169,11 +169,13 @@ struct Solver<'a> {
     b: Vec<[f64; 3]>,
     /// Per patch, per channel: the first moment of its radiosity about its centre,
     /// `M = int (B - B_mean)(y - c) dy` over its visible part, W m (0 for leaves, which are
-    /// uniform).
+    /// uniform); kept up by the pull once the final sweeps need it.
     moment: Vec<[Vec3; 3]>,
     /// The final links whose source's variation is gathered: the link's index among the
     /// links swept and [`link::moment_gradient`] (empty until the final sweeps).
     gradients: Vec<(u32, Vec3)>,
+    /// Whether the pull keeps `moment` up: from the final sweeps on, which gather it.
+    with_moments: bool,
     /// Per cluster: power along the six axes, an upper bound for the oracle.
     power: Vec<[[f64; 3]; 6]>,
     /// Per cluster: projected power `sum B A max(0, n . w)` as a lobe, what is gathered.
@@ -255,6 +257,7 @@ impl<'a> Solver<'a> {
             b: vec![[0.0; 3]; n],
             moment: vec![[Vec3::ZERO; 3]; n],
             gradients: Vec::new(),
+            with_moments: false,
             power: vec![[[0.0; 3]; 6]; clusters],
             gathered: vec![[0.0; 3]; n],
             lobes: vec![Lobe::default(); clusters],
@@ -781,7 +784,9 @@ impl<'a> Solver<'a> {
             } else {
                 plain.map(|x| x / area.max(1e-300))
             };
-            self.moment[id as usize] = self.moment_of_children(id);
+            if self.with_moments {
+                self.moment[id as usize] = self.moment_of_children(id);
+            }
             (change, value)
         } else {
             let slot = n.children as usize;
@@ -1051,6 +1056,8 @@ pub fn solve(
             Some((k as u32, g.as_vec3()))
         })
         .collect();
+    s.with_moments = true;
+    s.pull(s.h.top, None);
     iterations += s.solve(
         &links,
         solver.tolerance,
