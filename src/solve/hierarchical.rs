@@ -1082,6 +1082,7 @@ pub fn solve(
         + (links.capacity() * std::mem::size_of::<Link>()) as u64
         + (s.b.capacity() * 24 * 3) as u64
         + (s.moment.capacity() * std::mem::size_of::<[Vec3; 3]>()) as u64
+        + (s.visible.capacity() * std::mem::size_of::<f32>()) as u64
         + (s.gradients.capacity() * std::mem::size_of::<(u32, Vec3)>()) as u64
         + (s.power.capacity() * std::mem::size_of::<[[f64; 3]; 6]>()) as u64
         + (s.lobes.capacity() * std::mem::size_of::<Lobe>() * 2) as u64;
