@@ -105,28 +105,18 @@ fn clip_to_hemisphere(
 }
 
 /// The point-to-point kernel `K = (n . d)(-ny . d) / (pi |d|^4)`, `d = y - x`, between
-/// (`x`, `n`) and a source point `y` of unit normal `ny`: the factor per unit source area
-/// far from the source. Zero where either side faces away.
-pub fn point_kernel(x: DVec3, n: DVec3, y: DVec3, ny: DVec3) -> f64 {
-    let d = y - x;
-    let (a, b) = (n.dot(d), -ny.dot(d));
-    if a <= 0.0 || b <= 0.0 {
-        return 0.0;
-    }
-    a * b / (PI * d.length_squared().powi(2))
-}
-
-/// Gradient with respect to the source point `y` (unit normal `ny`) of the point-to-point
-/// kernel `K = (n . d)(-ny . d) / (pi |d|^4)`, `d = y - x`, that (`x`, `n`) receives by: how
-/// the light from a point of a source changes as the point moves. Zero where either side
-/// faces away.
-pub fn point_kernel_gradient(x: DVec3, n: DVec3, y: DVec3, ny: DVec3) -> DVec3 {
+/// (`x`, `n`) and a source point `y` of unit normal `ny` (the factor per unit source area
+/// far from the source), and its gradient with respect to `y` (how the light from a point
+/// of a source changes as the point moves). Both zero where either side faces away.
+pub fn point_kernel(x: DVec3, n: DVec3, y: DVec3, ny: DVec3) -> (f64, DVec3) {
     let d = y - x;
     let (a, b, q) = (n.dot(d), -ny.dot(d), d.length_squared());
     if a <= 0.0 || b <= 0.0 {
-        return DVec3::ZERO;
+        return (0.0, DVec3::ZERO);
     }
-    ((b * n - a * ny) - (4.0 * a * b / q) * d) / (PI * q * q)
+    let scale = 1.0 / (PI * q * q);
+    let gradient = ((b * n - a * ny) - (4.0 * a * b / q) * d) * scale;
+    (a * b * scale, gradient)
 }
 
 #[cfg(test)]
@@ -222,8 +212,8 @@ mod tests {
         let (x, n) = (DVec3::new(0.1, -0.2, 0.0), DVec3::Z);
         let ny = DVec3::new(0.3, 0.1, -1.0).normalize();
         let y = DVec3::new(0.4, 0.3, 1.5);
-        let k = |y: DVec3| point_kernel(x, n, y, ny);
-        let g = point_kernel_gradient(x, n, y, ny);
+        let k = |y: DVec3| point_kernel(x, n, y, ny).0;
+        let g = point_kernel(x, n, y, ny).1;
         let h = 1e-5;
         for axis in [DVec3::X, DVec3::Y, DVec3::Z] {
             let diff = (k(y + h * axis) - k(y - h * axis)) / (2.0 * h);
@@ -233,7 +223,7 @@ mod tests {
             );
         }
         // Facing away: no light, and none gained by moving a little.
-        assert_eq!(point_kernel_gradient(x, -n, y, ny), DVec3::ZERO);
+        assert_eq!(point_kernel(x, -n, y, ny), (0.0, DVec3::ZERO));
     }
 
     #[test]
@@ -245,11 +235,11 @@ mod tests {
             .map(|p| 0.1 * (p - DVec3::new(0.5, 0.5, 2.0)) + DVec3::new(0.5, 0.5, 2.0));
         let centre = DVec3::new(0.5, 0.5, 2.0);
         let exact = point_to_polygon(x, DVec3::Z, &square, -DVec3::Z);
-        let point = 0.01 * point_kernel(x, DVec3::Z, centre, -DVec3::Z);
+        let point = 0.01 * point_kernel(x, DVec3::Z, centre, -DVec3::Z).0;
         assert!(
             (point / exact - 1.0).abs() < (0.1f64 / 2.0).powi(2),
             "{point} vs {exact}"
         );
-        assert_eq!(point_kernel(x, -DVec3::Z, centre, -DVec3::Z), 0.0);
+        assert_eq!(point_kernel(x, -DVec3::Z, centre, -DVec3::Z).0, 0.0);
     }
 }

@@ -158,7 +158,7 @@ pub fn moment_gradient(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<DVec3> {
     if points[..len].iter().any(|p| p.distance(y) < reach) {
         return None;
     }
-    let g = |p: DVec3| kernel::point_kernel_gradient(p, n, y, ny);
+    let g = |p: DVec3| kernel::point_kernel(p, n, y, ny).1;
     let corners: DVec3 = points[1..len].iter().map(|&p| g(p)).sum();
     Some(0.5 * (g(points[0]) + corners / (len - 1) as f64))
 }

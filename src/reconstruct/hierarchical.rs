@@ -225,8 +225,7 @@ impl Gather<'_> {
         } else if distance < NEAR {
             self.children_variation(id, b)
         } else {
-            let g =
-                kernel::point_kernel_gradient(point.x, point.normal, s.centre.as_dvec3(), normal);
+            let (_, g) = kernel::point_kernel(point.x, point.normal, s.centre.as_dvec3(), normal);
             solution.moment(id).map(|m| g.dot(m.as_dvec3()))
         };
         for k in 0..3 {
@@ -251,8 +250,8 @@ impl Gather<'_> {
             }
             let child = h.node(c);
             let y = child.centre.as_dvec3();
-            let share = child.area as f64 * kernel::point_kernel(point.x, point.normal, y, normal);
-            let g = kernel::point_kernel_gradient(point.x, point.normal, y, normal);
+            let (value, g) = kernel::point_kernel(point.x, point.normal, y, normal);
+            let share = child.area as f64 * value;
             let (bc, m) = (solution.radiosity[c as usize], solution.moment(c));
             for k in 0..3 {
                 sum[k] += share * (bc[k] - b[k]) + g.dot(m[k].as_dvec3());

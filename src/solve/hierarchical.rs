@@ -966,7 +966,8 @@ impl<'a> Solver<'a> {
             self.lobes.clone(),
             self.from_clusters.clone(),
         );
-        let moment = self.moment.clone();
+        // Unit radiosity has no moments to keep; the solved ones stay as they are.
+        let with_moments = std::mem::replace(&mut self.with_moments, false);
         self.b.iter_mut().for_each(|x| *x = [1.0; 3]);
         self.pull(self.h.top, None);
         self.gather(links);
@@ -980,7 +981,7 @@ impl<'a> Solver<'a> {
             }
         }
         self.b = b;
-        self.moment = moment;
+        self.with_moments = with_moments;
         self.power = power;
         self.lobes = lobes;
         self.from_clusters = from;
