@@ -48,10 +48,11 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
     // disks: +0.94 %. The bound is 0.5 %.
     assert!(mean.abs() < 3e-3, "mean radiosity off by {mean}");
     assert!(worst < 0.08, "a display vertex is off by {worst}");
-    // Closed: all that is emitted is absorbed (measured -0.09 %). The link sums' own error,
-    // reported as escaped light, is larger (measured 4.3 %).
-    assert!((e.absorbed[0] / e.emitted[0] - 1.0).abs() < 0.02, "{e:?}");
-    assert!(e.escaped[0] < 0.06 * e.emitted[0], "{e:?}");
+    // Closed: all that is emitted is absorbed, and what leaves the surfaces arrives at them
+    // (the links' net error, measured 0.09 %); the balance closes to the solve's tolerance.
+    assert!((e.absorbed[0] / e.emitted[0] - 1.0).abs() < 5e-3, "{e:?}");
+    assert!(e.escaped[0].abs() < 5e-3 * e.emitted[0], "{e:?}");
+    assert!(e.relative_imbalance[0].abs() < 1e-6, "{e:?}");
 }
 
 #[test]

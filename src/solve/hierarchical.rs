@@ -941,51 +941,32 @@ impl<'a> Solver<'a> {
         })
     }
 
-    /// Power emitted, absorbed and escaped at the leaves. What escapes is found by one more
-    /// gather from unit radiosity: a leaf whose links sum to `F` lets `1 - F` of its light out.
-    fn energy(&mut self, links: &[Link]) -> EnergyBalance {
-        let leaves: Vec<NodeId> = self.h.leaves().collect();
+    /// Power emitted, absorbed and escaped at the leaves. Links carry light from sources to
+    /// receivers, so what escapes is what leaves the surfaces and arrives at none of them,
+    /// `sum A B - sum A H`: light that leaves the scene, or in a closed one the links' net
+    /// error. (The dense solver's `sum A_i B_i (1 - sum_j F_ij)` counts the same light from
+    /// the receivers' side, which here would rest on the emitters' own links: they reflect
+    /// nothing, so the oracle leaves those coarse.) The balance is then the radiosity
+    /// equation's residual at the leaves.
+    fn energy(&self) -> EnergyBalance {
         let mut e = EnergyBalance::default();
-        let solved_total = self.total.clone();
-        for &id in &leaves {
+        for id in self.h.leaves() {
             let n = self.h.node(id);
             let (rho, ex) = (
                 self.reflectance[n.material as usize],
                 self.exitance[n.material as usize],
             );
-            let a = self.visible[id as usize] as f64;
+            let (a, b, h) = (
+                self.visible[id as usize] as f64,
+                self.b[id as usize],
+                self.total[id as usize],
+            );
             for c in 0..3 {
                 e.emitted[c] += a * ex[c];
-                e.absorbed[c] += a * (1.0 - rho[c]) * solved_total[id as usize][c];
+                e.absorbed[c] += a * (1.0 - rho[c]) * h[c];
+                e.escaped[c] += a * (b[c] - h[c]);
             }
         }
-        // Unit radiosity everywhere: the gathered irradiance is each leaf's link sum.
-        let (b, power, lobes, from) = (
-            self.b.clone(),
-            self.power.clone(),
-            self.lobes.clone(),
-            self.from_clusters.clone(),
-        );
-        // Unit radiosity has no moments to keep; the solved ones stay as they are.
-        let with_moments = std::mem::replace(&mut self.with_moments, false);
-        self.b.iter_mut().for_each(|x| *x = [1.0; 3]);
-        self.pull(self.h.top, None);
-        self.gather(links);
-        let top = self.h.top;
-        self.push(top, [0.0; 3], Lobe::default());
-        for &id in &leaves {
-            let sum = self.total[id as usize][0];
-            for c in 0..3 {
-                e.escaped[c] +=
-                    self.visible[id as usize] as f64 * b[id as usize][c] * (1.0 - sum).max(0.0);
-            }
-        }
-        self.b = b;
-        self.with_moments = with_moments;
-        self.power = power;
-        self.lobes = lobes;
-        self.from_clusters = from;
-        self.total = solved_total;
         e.with_imbalance()
     }
 }
@@ -1066,7 +1047,7 @@ pub fn solve(
         &mut history,
     )?;
     progress.finish(Stage::Solve);
-    let energy = s.energy(&links);
+    let energy = s.energy();
 
     let mut link_start = vec![0u32; s.h.len() + 1];
     for l in &links {

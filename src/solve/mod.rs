@@ -229,7 +229,7 @@ impl<'a> System<'a> {
                 let a = self.area[i];
                 e.emitted[c] += a * self.emission[i][c];
                 e.absorbed[c] += a * (1.0 - self.reflectance[i][c]) * h[c];
-                e.escaped[c] += a * b[c][i] * (1.0 - row_sum).max(0.0);
+                e.escaped[c] += a * b[c][i] * (1.0 - row_sum);
             }
         }
         e.with_imbalance()
@@ -308,9 +308,14 @@ pub struct EnergyBalance {
     pub emitted: [f64; 3],
     /// Absorbed: `sum A_i (1 - rho_i) H_i`, H the irradiance.
     pub absorbed: [f64; 3],
-    /// Leaving the scene: `sum A_i B_i (1 - sum_j F_ij)`.
+    /// Leaving the scene. Element solvers: `sum A_i B_i (1 - sum_j F_ij)`, the light sent
+    /// where an element sees nothing; signed, so that a row summing above one (the factors'
+    /// own error) counts against the rest, and in a closed scene this is their net error
+    /// rather than the sum of their shortfalls. Hierarchical: `sum A B - sum A H` over the
+    /// leaves, the light that leaves the surfaces and arrives at none of them.
     pub escaped: [f64; 3],
-    /// `(emitted - absorbed - escaped) / emitted`.
+    /// `(emitted - absorbed - escaped) / emitted`: the factors' reciprocity error for the
+    /// element solvers, the radiosity equation's residual for the hierarchical one.
     pub relative_imbalance: [f64; 3],
 }
 
