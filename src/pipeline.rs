@@ -550,7 +550,7 @@ fn run_hierarchical(
     // is made conforming so that neighbours split to different depths leave no cracks.
     let t = Instant::now();
     let (cells, leaves) = solved.hierarchy.display_cells(h as f32);
-    let (display, cell_of) = mesh::conforming(scene, &cells);
+    let (display, cell_of) = mesh::conforming(scene, &cells, mesh::EdgePoints::Midpoints);
     drop(cells);
     let mesh_report = MeshReport {
         elements: display.elements.len(),
@@ -662,21 +662,31 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
     let solution = solve::solve(&system, &settings.solver, progress)?;
     seconds.solve = solution.report.seconds;
 
-    // Reconstruct.
+    // Reconstruct, on a display without T-vertices: the pieces a polygon is cut into are
+    // gridded apart, so their nodes do not meet along the cuts.
     let (lit, reconstruct_report) = match settings.reconstruct.method {
         reconstruct::Method::Average => {
             let t = Instant::now();
-            reconstruct::averaged(&mesh, &solution.radiosity, t)
+            let (display, element_of) =
+                mesh::conforming(scene, &mesh::cells(&mesh), mesh::EdgePoints::Anywhere);
+            let values: Vec<[f64; 3]> = (element_of.iter())
+                .map(|&e| solution.radiosity[e as usize])
+                .collect();
+            reconstruct::averaged(&display, &values, t)
         }
         reconstruct::Method::Gather => {
             let k = settings.reconstruct.display_subdivision.max(1);
+            let finer;
             let display = if k == 1 {
-                mesh.clone()
+                &mesh
             } else {
-                domain
+                finer = domain
                     .mesh(Resolution::ElementSize(mesh.element_size / k as f64))?
-                    .0
+                    .0;
+                &finer
             };
+            let (display, _) =
+                mesh::conforming(scene, &mesh::cells(display), mesh::EdgePoints::Anywhere);
             let context = TransferContext {
                 shadow_rays: settings.reconstruct.shadow_rays,
                 ..context
@@ -825,7 +835,11 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
                 let t = Instant::now();
                 let k = settings.reconstruct.display_subdivision.max(1);
                 let levels = k.next_power_of_two().trailing_zeros() as usize;
-                let (display, _) = mesh::conforming(scene, &mesh::split_cells(&mesh, levels));
+                let (display, _) = mesh::conforming(
+                    scene,
+                    &mesh::split_cells(&mesh, levels),
+                    mesh::EdgePoints::Midpoints,
+                );
                 seconds.mesh += t.elapsed().as_secs_f64();
                 let context = TransferContext {
                     shadow_rays: settings.reconstruct.shadow_rays.div_ceil(m * m),

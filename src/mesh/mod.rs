@@ -11,7 +11,8 @@
 //!
 //! Adaptive refinement splits marked elements in four ([`refine`]); the new edge midpoints
 //! that lie on an unsplit neighbour's edge hang there ([`hanging_nodes`]), and the basis
-//! constrains them to it.
+//! constrains them to it. A display mesh is made without such T-vertices
+//! ([`conforming`]): elements that have nodes inside their edges become fans through them.
 
 pub mod basis;
 pub mod contact;
@@ -309,36 +310,61 @@ pub fn split_cell(c: &[Vec3; 4], len: usize) -> [([Vec3; 4], usize); 4] {
     }
 }
 
-/// Deepest chain of edge midpoints followed along an edge (far below f32 resolution).
-const MAX_EDGE_DEPTH: usize = 40;
+/// Which nodes of other cells a cell's edges take in, for [`conforming`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EdgePoints {
+    /// The nodes at an edge's midpoint, the midpoints of its halves, and so on: all there
+    /// are where the cells come from splitting ([`split_cell`]), found by exact lookups.
+    Midpoints,
+    /// Any node inside an edge: where the pieces of a polygon were gridded apart (a floor
+    /// cut around the solids standing on it), so that their nodes fall anywhere along the
+    /// cuts. A geometric search: on a display whose cells range widely in size (a
+    /// hierarchy's leaves on `room-100k`), 2.1 s against the lookups' 0.13 s.
+    Anywhere,
+}
 
-/// A mesh of cells made by repeated [`split_cell`] (cells of one surface may be split to
-/// different depths), without T-vertices: a corner of one cell that lies at a midpoint,
-/// midpoint of a midpoint, and so on, of another cell's edge in the same surface is
+/// A mesh of cells without T-vertices: a node of one cell that lies inside another cell's
+/// edge in the same surface (where cells of a surface were split to different depths, or
+/// where pieces of a polygon were gridded apart: `points` says which to look for) is
 /// inserted into that edge, and a cell so given extra points becomes a fan of triangles
 /// about its centroid. Returns the mesh and, per element, the index of its cell.
-pub fn conforming(scene: &Scene, cells: &[Cell]) -> (Mesh, Vec<u32>) {
+pub fn conforming(scene: &Scene, cells: &[Cell], points: EdgePoints) -> (Mesh, Vec<u32>) {
     let mut builder = Builder::default();
+    let mut edges = Vec::new();
     for cell in cells {
         let surface = scene.polygons[cell.polygon as usize].surface;
-        for c in &cell.corners[..cell.len] {
+        let corners = &cell.corners[..cell.len];
+        for (k, c) in corners.iter().enumerate() {
             builder.node(surface, c.as_dvec3());
+            if points == EdgePoints::Anywhere {
+                edges.push(c.distance(corners[(k + 1) % cell.len]));
+            }
         }
     }
+    let search = (points == EdgePoints::Anywhere)
+        .then(|| EdgeSearch::new(&builder.nodes, &builder.node_surface, edges));
     let mut cell_of = Vec::with_capacity(cells.len());
-    let mut ring: Vec<Vec3> = Vec::new();
+    let (mut ring, mut found): (Vec<Vec3>, Vec<(u32, f64)>) = (Vec::new(), Vec::new());
     for (index, cell) in cells.iter().enumerate() {
         let polygon = &scene.polygons[cell.polygon as usize];
         let corners = &cell.corners[..cell.len];
         ring.clear();
         for k in 0..cell.len {
             ring.push(corners[k]);
-            builder.midpoints(
-                polygon.surface,
-                corners[k],
-                corners[(k + 1) % cell.len],
-                &mut ring,
-            );
+            found.clear();
+            let (a, b) = (corners[k], corners[(k + 1) % cell.len]);
+            match &search {
+                Some(search) => search.inside(&builder.nodes, polygon.surface, a, b, &mut found),
+                None => edge_nodes(
+                    &builder.lookup,
+                    polygon.surface,
+                    (a, 0.0),
+                    (b, 1.0),
+                    0,
+                    &mut found,
+                ),
+            }
+            ring.extend(found.iter().map(|&(n, _)| builder.nodes[n as usize]));
         }
         let before = builder.elements.len();
         let c: Vec<DVec3> = corners.iter().map(|c| c.as_dvec3()).collect();
@@ -363,6 +389,25 @@ pub fn conforming(scene: &Scene, cells: &[Cell]) -> (Mesh, Vec<u32>) {
         element_size: 0.0,
     };
     (mesh, cell_of)
+}
+
+/// The elements of `mesh` as cells, for [`conforming`].
+pub fn cells(mesh: &Mesh) -> Vec<Cell> {
+    mesh.elements
+        .iter()
+        .map(|e| {
+            let (p, len) = mesh.corner_positions(e);
+            let mut corners = [Vec3::ZERO; 4];
+            for k in 0..len {
+                corners[k] = p[k].as_vec3();
+            }
+            Cell {
+                polygon: e.polygon,
+                corners,
+                len,
+            }
+        })
+        .collect()
 }
 
 /// Every element of `mesh` as a cell, split `levels` times by [`split_cell`] (4^levels
@@ -434,7 +479,9 @@ pub struct HangingNode {
 }
 
 /// Every node of the mesh lying at a midpoint, midpoint of a midpoint, and so on, of an
-/// element's edge within the same surface: the points that [`refine`] leaves hanging.
+/// element's edge within the same surface: the points that [`refine`] leaves hanging. Only
+/// those: a constraint must rest on coarser nodes, which the pieces of a cut polygon,
+/// gridded apart, do not give (their nodes lie inside each other's edges both ways).
 pub fn hanging_nodes(mesh: &Mesh) -> Vec<HangingNode> {
     let mut lookup = HashMap::with_capacity(mesh.nodes.len());
     for (k, (p, &surface)) in mesh.nodes.iter().zip(&mesh.node_surface).enumerate() {
@@ -460,6 +507,9 @@ pub fn hanging_nodes(mesh: &Mesh) -> Vec<HangingNode> {
     out
 }
 
+/// Deepest chain of edge midpoints followed along an edge (far below f32 resolution).
+const MAX_EDGE_DEPTH: usize = 40;
+
 /// The nodes at the dyadic points of the edge from `a` to `b` (positions and parameters).
 fn edge_nodes(
     lookup: &HashMap<(SurfaceId, [i64; 3]), u32>,
@@ -479,6 +529,99 @@ fn edge_nodes(
     edge_nodes(lookup, surface, a, m, depth + 1, out);
     out.push((node, m.1));
     edge_nodes(lookup, surface, m, b, depth + 1, out);
+}
+
+/// Most grid cells [`EdgeSearch`] steps through along one edge.
+const EDGE_STEPS: usize = 256;
+
+/// The nodes of a mesh by surface and grid cell, to find those that lie inside an edge.
+struct EdgeSearch {
+    cell: f32,
+    grid: HashMap<(SurfaceId, [i32; 3]), Vec<u32>>,
+}
+
+impl EdgeSearch {
+    /// Indexes `nodes`, with cells about the median length of `edges` (m), and at least
+    /// the longest's [`EDGE_STEPS`]th, so that no edge crosses more cells than that.
+    fn new(nodes: &[Vec3], surfaces: &[SurfaceId], mut edges: Vec<f32>) -> EdgeSearch {
+        let cell = if edges.is_empty() {
+            1.0
+        } else {
+            let longest = edges.iter().fold(0.0f32, |m, &x| m.max(x));
+            let mid = edges.len() / 2;
+            edges.select_nth_unstable_by(mid, f32::total_cmp);
+            edges[mid].max(longest / EDGE_STEPS as f32).max(1e-6)
+        };
+        let mut grid: HashMap<_, Vec<u32>> = HashMap::with_capacity(nodes.len());
+        for (k, (p, &surface)) in nodes.iter().zip(surfaces).enumerate() {
+            grid.entry((surface, Self::key(cell, *p)))
+                .or_default()
+                .push(k as u32);
+        }
+        EdgeSearch { cell, grid }
+    }
+
+    fn key(cell: f32, p: Vec3) -> [i32; 3] {
+        (p / cell).floor().as_ivec3().to_array()
+    }
+
+    /// Appends to `out` the nodes of `surface` that lie inside the edge from `a` to `b`,
+    /// with where along it (0 at `a`, 1 at `b`), in order from `a`. A node lies on the edge
+    /// within a few single-precision steps of its coordinates.
+    fn inside(
+        &self,
+        nodes: &[Vec3],
+        surface: SurfaceId,
+        a: Vec3,
+        b: Vec3,
+        out: &mut Vec<(u32, f64)>,
+    ) {
+        let start = out.len();
+        let (a64, d) = (a.as_dvec3(), (b - a).as_dvec3());
+        let length = d.length();
+        if length == 0.0 {
+            return;
+        }
+        let tolerance = 1e-6 + 1e-6 * a.abs().max(b.abs()).max_element() as f64;
+        let steps = (length / self.cell as f64).ceil() as usize;
+        let mut seen = Vec::new();
+        for i in 0..=steps {
+            let p = a + (b - a) * (i as f32 / steps.max(1) as f32);
+            let [x, y, z] = Self::key(self.cell, p);
+            for key in (-1..=1).flat_map(|i| {
+                (-1..=1).flat_map(move |j| (-1..=1).map(move |k| [x + i, y + j, z + k]))
+            }) {
+                if seen.contains(&key) {
+                    continue;
+                }
+                seen.push(key);
+                let Some(candidates) = self.grid.get(&(surface, key)) else {
+                    continue;
+                };
+                for &n in candidates {
+                    let q = nodes[n as usize].as_dvec3() - a64;
+                    let t = q.dot(d) / (length * length);
+                    let off = (q - d * t).length();
+                    if off < tolerance && t * length > tolerance && (1.0 - t) * length > tolerance {
+                        out.push((n, t));
+                    }
+                }
+            }
+            if seen.len() > 64 {
+                seen.drain(..seen.len() - 27);
+            }
+        }
+        let found = &mut out[start..];
+        found.sort_by(|x, y| x.1.total_cmp(&y.1));
+        let mut kept = start;
+        for k in start..out.len() {
+            if kept == start || out[k].0 != out[kept - 1].0 {
+                out[kept] = out[k];
+                kept += 1;
+            }
+        }
+        out.truncate(kept);
+    }
 }
 
 #[derive(Default)]
@@ -506,14 +649,6 @@ impl Builder {
         // 1 um quantum: far below any element size, far above f32 rounding of room-scale
         // coordinates.
         (surface, (p * 1e6).round().as_i64vec3().to_array())
-    }
-
-    /// Appends to `ring`, in order from `a` to `b`, the existing nodes at the midpoints of
-    /// the edge, of its halves, and so on.
-    fn midpoints(&self, surface: SurfaceId, a: Vec3, b: Vec3, ring: &mut Vec<Vec3>) {
-        let mut found = Vec::new();
-        edge_nodes(&self.lookup, surface, (a, 0.0), (b, 1.0), 0, &mut found);
-        ring.extend(found.iter().map(|&(node, _)| self.nodes[node as usize]));
     }
 
     fn element(&mut self, index: u32, polygon: &Polygon, corners: &[DVec3]) {
@@ -684,7 +819,7 @@ mod tests {
         let [t0, t1, t2, t3] = split(cell(2));
         cells.extend([t0, t1, t2]);
         cells.extend(split(t3));
-        let (mesh, cell_of) = conforming(&scene, &cells);
+        let (mesh, cell_of) = conforming(&scene, &cells, EdgePoints::Midpoints);
         assert_eq!(cell_of.len(), mesh.elements.len());
         let total: f32 = mesh.elements.iter().map(|e| e.area).sum();
         assert!((total - 2.5).abs() < 1e-5, "{total}");
@@ -716,13 +851,57 @@ mod tests {
         assert_eq!(right, 7);
     }
 
+    /// Nodes lying inside an element's edge in the same surface, by brute force.
+    fn t_vertices(mesh: &Mesh) -> usize {
+        let mut count = 0;
+        for e in &mesh.elements {
+            let c = e.corners();
+            for k in 0..c.len() {
+                let a = mesh.nodes[c[k] as usize].as_dvec3();
+                let d = mesh.nodes[c[(k + 1) % c.len()] as usize].as_dvec3() - a;
+                for (n, p) in mesh.nodes.iter().enumerate() {
+                    if mesh.node_surface[n] != e.surface || c.contains(&(n as u32)) {
+                        continue;
+                    }
+                    let q = p.as_dvec3() - a;
+                    let t = q.dot(d) / d.length_squared();
+                    let inside = t * d.length() > 1e-5 && (1.0 - t) * d.length() > 1e-5;
+                    if inside && (q - d * t).length() < 1e-7 {
+                        count += 1;
+                    }
+                }
+            }
+        }
+        count
+    }
+
+    #[test]
+    fn cut_pieces_gridded_apart_conform_for_display() {
+        // The floor is cut around the blocks' footprints into pieces gridded independently:
+        // their nodes do not meet along the cuts. The display made from them has none left.
+        let scene = cornell_box();
+        let (mesh, _) = mesh(&scene, Resolution::ElementCount(1000)).unwrap();
+        let before = t_vertices(&mesh);
+        // Measured: 46.
+        assert!(before > 20, "{before} T-vertices in the cut mesh");
+        let (display, element_of) = conforming(&scene, &cells(&mesh), EdgePoints::Anywhere);
+        assert_eq!(t_vertices(&display), 0);
+        assert_eq!(element_of.len(), display.elements.len());
+        let rel = (display.total_area() - mesh.total_area()).abs() / mesh.total_area();
+        assert!(rel < 1e-5, "{rel}");
+        // Each display element lies on the element it came from.
+        for (e, &from) in display.elements.iter().zip(&element_of) {
+            assert_eq!(e.polygon, mesh.elements[from as usize].polygon);
+        }
+    }
+
     #[test]
     fn split_cells_tile_each_element_in_four_per_level() {
         let scene = cornell_box();
         let (mesh, _) = mesh(&scene, Resolution::ElementSize(0.1)).unwrap();
         let cells = split_cells(&mesh, 2);
         assert_eq!(cells.len(), 16 * mesh.elements.len());
-        let (display, cell_of) = conforming(&scene, &cells);
+        let (display, cell_of) = conforming(&scene, &cells, EdgePoints::Midpoints);
         assert_eq!(cell_of.len(), display.elements.len());
         let rel = (display.total_area() - mesh.total_area()).abs() / mesh.total_area();
         assert!(rel < 1e-5, "{rel}");
