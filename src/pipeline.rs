@@ -932,7 +932,7 @@ impl Report {
             "scene {}: {} polygons ({} faces read, {} degenerate dropped, {} non-planar split, {} non-convex triangulated, {} duplicate), {} elements, {} nodes{}\n\
              \x20 visibility    {} ({:.2} s)\n\
              \x20 form factors  {} pairs ({} cast no rays), {} rays, {} buried receivers, {:.2} s\n\
-             \x20 solve         {}: {} iterations, residual {:.2e}, energy imbalance {:.1e}, {:.2} s\n\
+             \x20 solve         {}: {} iterations, residual {:.2e}, {:.1} % of the light escapes, energy imbalance {:.1e}, {:.2} s\n\
              \x20 reconstruct   {} vertices, {} triangles, {} rays, {:.2} s\n\
              \x20 rays          {:.1} M/s over form factors and gather\n\
              \x20 memory        {} estimated for the matrix, peak {}\n",
@@ -959,6 +959,7 @@ impl Report {
             s.method,
             s.iterations,
             s.residual,
+            100.0 * s.energy.escaped.iter().sum::<f64>() / s.energy.emitted.iter().sum::<f64>().max(1e-300),
             s.energy.relative_imbalance.iter().fold(0.0f64, |m, x| m.max(x.abs())),
             t.solve,
             self.reconstruct.vertices,
