@@ -667,8 +667,11 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
     let (lit, reconstruct_report) = match settings.reconstruct.method {
         reconstruct::Method::Average => {
             let t = Instant::now();
-            let (display, element_of) =
-                mesh::conforming(scene, &mesh::cells(&mesh), mesh::EdgePoints::Anywhere);
+            let (display, element_of) = mesh::conforming(
+                scene,
+                &mesh::split_cells(&mesh, 0),
+                mesh::EdgePoints::Anywhere,
+            );
             let values: Vec<[f64; 3]> = (element_of.iter())
                 .map(|&e| solution.radiosity[e as usize])
                 .collect();
@@ -685,8 +688,11 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
                     .0;
                 &finer
             };
-            let (display, _) =
-                mesh::conforming(scene, &mesh::cells(display), mesh::EdgePoints::Anywhere);
+            let (display, _) = mesh::conforming(
+                scene,
+                &mesh::split_cells(display, 0),
+                mesh::EdgePoints::Anywhere,
+            );
             let context = TransferContext {
                 shadow_rays: settings.reconstruct.shadow_rays,
                 ..context

@@ -319,7 +319,7 @@ pub enum EdgePoints {
     /// Any node inside an edge: where the pieces of a polygon were gridded apart (a floor
     /// cut around the solids standing on it), so that their nodes fall anywhere along the
     /// cuts. A geometric search: on a display whose cells range widely in size (a
-    /// hierarchy's leaves on `room-100k`), 2.1 s against the lookups' 0.13 s.
+    /// hierarchy's leaves on `room-100k`), 1.2 s against the lookups' 0.12 s.
     Anywhere,
 }
 
@@ -389,25 +389,6 @@ pub fn conforming(scene: &Scene, cells: &[Cell], points: EdgePoints) -> (Mesh, V
         element_size: 0.0,
     };
     (mesh, cell_of)
-}
-
-/// The elements of `mesh` as cells, for [`conforming`].
-pub fn cells(mesh: &Mesh) -> Vec<Cell> {
-    mesh.elements
-        .iter()
-        .map(|e| {
-            let (p, len) = mesh.corner_positions(e);
-            let mut corners = [Vec3::ZERO; 4];
-            for k in 0..len {
-                corners[k] = p[k].as_vec3();
-            }
-            Cell {
-                polygon: e.polygon,
-                corners,
-                len,
-            }
-        })
-        .collect()
 }
 
 /// Every element of `mesh` as a cell, split `levels` times by [`split_cell`] (4^levels
@@ -584,17 +565,24 @@ impl EdgeSearch {
         }
         let tolerance = 1e-6 + 1e-6 * a.abs().max(b.abs()).max_element() as f64;
         let steps = (length / self.cell as f64).ceil() as usize;
-        let mut seen = Vec::new();
+        // Each step moves less than a cell along every axis, so a block of cells around one
+        // step overlaps the blocks before it only where it overlaps the previous one: every
+        // cell, and so every node, is visited once.
+        let mut previous: Option<[i32; 3]> = None;
         for i in 0..=steps {
             let p = a + (b - a) * (i as f32 / steps.max(1) as f32);
-            let [x, y, z] = Self::key(self.cell, p);
-            for key in (-1..=1).flat_map(|i| {
-                (-1..=1).flat_map(move |j| (-1..=1).map(move |k| [x + i, y + j, z + k]))
-            }) {
-                if seen.contains(&key) {
+            let centre = Self::key(self.cell, p);
+            if previous == Some(centre) {
+                continue;
+            }
+            for offset in
+                (-1..=1).flat_map(|i| (-1..=1).flat_map(move |j| (-1..=1).map(move |k| [i, j, k])))
+            {
+                let key: [i32; 3] = std::array::from_fn(|c| centre[c] + offset[c]);
+                let seen = previous.is_some_and(|q| (0..3).all(|c| (key[c] - q[c]).abs() <= 1));
+                if seen {
                     continue;
                 }
-                seen.push(key);
                 let Some(candidates) = self.grid.get(&(surface, key)) else {
                     continue;
                 };
@@ -607,20 +595,9 @@ impl EdgeSearch {
                     }
                 }
             }
-            if seen.len() > 64 {
-                seen.drain(..seen.len() - 27);
-            }
+            previous = Some(centre);
         }
-        let found = &mut out[start..];
-        found.sort_by(|x, y| x.1.total_cmp(&y.1));
-        let mut kept = start;
-        for k in start..out.len() {
-            if kept == start || out[k].0 != out[kept - 1].0 {
-                out[kept] = out[k];
-                kept += 1;
-            }
-        }
-        out.truncate(kept);
+        out[start..].sort_by(|x, y| x.1.total_cmp(&y.1));
     }
 }
 
@@ -884,7 +861,8 @@ mod tests {
         let before = t_vertices(&mesh);
         // Measured: 46.
         assert!(before > 20, "{before} T-vertices in the cut mesh");
-        let (display, element_of) = conforming(&scene, &cells(&mesh), EdgePoints::Anywhere);
+        let (display, element_of) =
+            conforming(&scene, &split_cells(&mesh, 0), EdgePoints::Anywhere);
         assert_eq!(t_vertices(&display), 0);
         assert_eq!(element_of.len(), display.elements.len());
         let rel = (display.total_area() - mesh.total_area()).abs() / mesh.total_area();
