@@ -366,6 +366,12 @@ pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) 
 /// of a sphere through its own front would count the sphere's shape twice. Ends on patches
 /// are stratified; a cluster end is drawn again, up to four times, until the
 /// pair faces. Ends are lifted by `offset` off their surfaces, toward the other end.
+///
+/// A patch receiver's rays start only where `open` holds (not under a solid standing on
+/// it): a stratified point that is covered is drawn again, uniformly, up to
+/// [`OPEN_DRAWS`] times, and skipped if it stays covered. The fraction is then the
+/// visibility of the receiver's open part, which is what its irradiance lights.
+#[allow(clippy::too_many_arguments)]
 pub fn visibility(
     h: &Hierarchy,
     r: NodeId,
@@ -374,6 +380,7 @@ pub fn visibility(
     rng: &mut Rng,
     visibility: &Visibility,
     offset: f64,
+    open: &dyn Fn(DVec3) -> bool,
 ) -> (f32, u32) {
     let mut ends: [Vec<DVec3>; 2] = [Vec::new(), Vec::new()];
     for (k, id) in [r, s].into_iter().enumerate() {
@@ -381,6 +388,20 @@ pub fn visibility(
         if n.is_patch() {
             let (c, len) = n.corners_f64();
             sample::stratified_points(&c[..len], rays, rng, &mut ends[k]);
+            if k == 0 {
+                for x in ends[0].iter_mut() {
+                    let mut tries = 0;
+                    while !open(*x) {
+                        if tries == OPEN_DRAWS {
+                            // Marked: no ray starts here.
+                            *x = DVec3::NAN;
+                            break;
+                        }
+                        *x = sample::map_to_element(&c[..len], rng.next_f64(), rng.next_f64());
+                        tries += 1;
+                    }
+                }
+            }
         }
     }
     let draws = if h.node(r).is_patch() && h.node(s).is_patch() {
@@ -390,6 +411,9 @@ pub fn visibility(
     };
     let (mut cast, mut arrived) = (0u32, 0u32);
     for q in 0..rays {
+        if ends[0].get(q).is_some_and(|x| x.x.is_nan()) {
+            continue;
+        }
         let end = |k: usize, id: NodeId, rng: &mut Rng| {
             let n = h.node(id);
             if n.is_patch() {
@@ -422,6 +446,10 @@ pub fn visibility(
     (arrived as f32 / cast as f32, cast)
 }
 
+/// How many times a covered start of a shadow ray is drawn again on the receiver before
+/// the ray is given up.
+pub const OPEN_DRAWS: usize = 32;
+
 /// How many times a cluster's end of a shadow ray is drawn before giving up on a pair of
 /// points that face each other.
 const CLUSTER_DRAWS: usize = 4;
@@ -429,6 +457,71 @@ const CLUSTER_DRAWS: usize = 4;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn shadow_rays_start_on_the_open_part_of_a_covered_receiver() {
+        // A 2 m floor, a box 0.1 m high standing on four fifths of it (x < 0.6), and a
+        // source right above the open strip: from the strip every ray arrives, from under
+        // the box none does.
+        use crate::mesh::contact::Footprints;
+        use crate::scene::{Material, SceneBuilder};
+        let mut b = SceneBuilder::new("covered");
+        let m = b.material(Material {
+            name: "m".into(),
+            reflectance: [0.5; 3],
+            emission: [1.0; 3],
+        });
+        let p = Vec3::new;
+        let (x0, x1, y0, y1, z0, z1) = (-1.0, 0.6, -1.0, 1.0, -1.0, -0.9);
+        b.face(
+            "floor",
+            vec![
+                p(-1., -1., z0),
+                p(1., -1., z0),
+                p(1., 1., z0),
+                p(-1., 1., z0),
+            ],
+            m,
+        );
+        let box_faces = [
+            vec![p(x0, y0, z1), p(x1, y0, z1), p(x1, y1, z1), p(x0, y1, z1)],
+            vec![p(x1, y0, z0), p(x1, y1, z0), p(x1, y1, z1), p(x1, y0, z1)],
+            vec![p(x0, y0, z0), p(x0, y0, z1), p(x0, y1, z1), p(x0, y1, z0)],
+            vec![p(x0, y0, z0), p(x1, y0, z0), p(x1, y0, z1), p(x0, y0, z1)],
+            vec![p(x0, y1, z0), p(x0, y1, z1), p(x1, y1, z1), p(x1, y1, z0)],
+        ];
+        for f in box_faces {
+            b.face("box", f, m);
+        }
+        b.face(
+            "source",
+            vec![
+                p(0.6, -0.2, 1.),
+                p(0.6, 0.2, 1.),
+                p(1., 0.2, 1.),
+                p(1., -0.2, 1.),
+            ],
+            m,
+        );
+        let scene = b.build().unwrap();
+        let h = Hierarchy::new(&scene);
+        let rays = Visibility::new(
+            &crate::pipeline::scene_triangles(&scene),
+            crate::visibility::Backend::Auto,
+        )
+        .unwrap();
+        let footprints = Footprints::find(&scene, 0.0);
+        let (floor, source) = (h.roots_of(0).start, h.roots_of(6).start);
+        let covered = footprints.covered(0, &h.node(floor).corners[..h.node(floor).len as usize]);
+        assert!((covered - 0.8).abs() < 1e-6, "{covered}");
+        let open = |x: DVec3| !footprints.covers(0, x);
+        let mut rng = Rng::for_pair(1, 2, 3);
+        let (v, cast) = visibility(&h, floor, source, 16, &mut rng, &rays, 1e-5, &open);
+        assert_eq!((v, cast), (1.0, 16));
+        // Every start allowed: only the strip's fifth of them arrives.
+        let (v, _) = visibility(&h, floor, source, 64, &mut rng, &rays, 1e-5, &|_| true);
+        assert!((0.05..0.4).contains(&v), "{v}");
+    }
 
     #[test]
     fn a_small_face_standing_on_a_large_patch_shows_in_its_spread() {

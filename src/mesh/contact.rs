@@ -93,6 +93,18 @@ impl Footprints {
         self.by_polygon.values().map(|(_, l)| l.len()).sum()
     }
 
+    /// Whether a footprint on input polygon `polygon` covers the point `x` of its plane.
+    pub fn covers(&self, polygon: u32, x: DVec3) -> bool {
+        let Some((frame, loops)) = self.by_polygon.get(&polygon) else {
+            return false;
+        };
+        let p = frame.to_plane(x);
+        // Each loop is convex and counter-clockwise.
+        loops
+            .iter()
+            .any(|f| (0..f.len()).all(|i| (f[(i + 1) % f.len()] - f[i]).perp_dot(p - f[i]) >= 0.0))
+    }
+
     /// The fraction of the convex polygon `corners`, lying on input polygon `polygon`, that
     /// footprints cover (footprints do not overlap).
     pub fn covered(&self, polygon: u32, corners: &[Vec3]) -> f64 {
@@ -560,5 +572,21 @@ mod tests {
         let (cx, cz) = (0.185, 0.169);
         assert!(fraction(cx, cx + 0.01, cz, cz + 0.01) > 1.0 - 1e-9);
         assert_eq!(fraction(lo.x, lo.x + 0.01, lo.z, lo.z + 0.01), 0.0);
+        // The points they cover, on a 200 x 200 grid over the floor's bounding box, make up
+        // the area they cover.
+        let n = 200;
+        let step = (hi - lo) / n as f32;
+        let inside = (0..n * n)
+            .filter(|k| {
+                let (i, j) = ((k % n) as f32 + 0.5, (k / n) as f32 + 0.5);
+                found.covers(
+                    floor,
+                    Vec3::new(lo.x + i * step.x, lo.y, lo.z + j * step.z).as_dvec3(),
+                )
+            })
+            .count();
+        let grid = inside as f64 * (step.x * step.z) as f64;
+        assert!((grid - total).abs() < 0.01 * total, "{grid} vs {total}");
+        assert!(found.covers(floor, Vec3::new(cx + 0.005, lo.y, cz + 0.005).as_dvec3()));
     }
 }

@@ -52,7 +52,7 @@ use crate::mesh::hierarchy::{along, axis_weights, Hierarchy, NodeId, NO_NODE};
 use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
 use crate::visibility::Visibility;
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use std::f64::consts::PI;
 use std::time::Instant;
 
@@ -414,9 +414,14 @@ impl<'a> Solver<'a> {
 
     /// Visibility from `scale` times the shadow rays of a link, as seen from the part of the
     /// receiver that no footprint covers: rays from under a solid standing on the receiver
-    /// arrive nowhere, so the fraction that arrives is divided by the uncovered part.
+    /// would arrive nowhere, and where most of it is covered, all of a few rays would start
+    /// there and find a link that the open part sees wholly hidden.
     fn estimate_visibility(&mut self, r: NodeId, s: NodeId, scale: usize) -> f32 {
         let mut rng = Rng::for_pair(self.settings.seed ^ scale as u64, r as u64, s as u64);
+        let polygon = self.h.node(r).polygon;
+        let footprints = &self.footprints;
+        let partly_covered = self.uncovered[r as usize] < 1.0 && self.h.node(r).is_patch();
+        let open = |x: DVec3| !partly_covered || !footprints.covers(polygon, x);
         let (v, cast) = link::visibility(
             &self.h,
             r,
@@ -425,14 +430,10 @@ impl<'a> Solver<'a> {
             &mut rng,
             self.visibility,
             self.offset,
+            &open,
         );
         self.rays += cast as u64;
-        let open = self.uncovered[r as usize];
-        if open > 0.0 && open < 1.0 {
-            (v / open).min(1.0)
-        } else {
-            v
-        }
+        v
     }
 
     /// The six-axis bound of a cluster source's projected power toward the weights.
