@@ -94,13 +94,21 @@ fn kernels(h: &Hierarchy, r: NodeId, s: NodeId, points: &[DVec3], out: &mut [f64
     0.5 * (out[0] + corners.iter().sum::<f64>() / corners.len() as f64)
 }
 
-/// The receiver-averaged factor of each of `sources` (see [`PatchEstimate::factor`]), the
-/// receiver's points placed once: what the links to a split source's children take.
-pub fn factors(h: &Hierarchy, r: NodeId, sources: impl Iterator<Item = NodeId>) -> Vec<f64> {
+/// The receiver-averaged factor of each of `sources` (see [`PatchEstimate::factor`]) and
+/// its slope across the receiver (see [`receiver_slope`]), the receiver's points placed
+/// once: what the links to a split source's children take.
+pub fn factors(
+    h: &Hierarchy,
+    r: NodeId,
+    sources: impl Iterator<Item = NodeId>,
+) -> Vec<(f64, Option<DVec3>)> {
     let (points, len) = receiver_points(h, r);
     let mut values = [0.0; 5];
     sources
-        .map(|s| kernels(h, r, s, &points[..len], &mut values))
+        .map(|s| {
+            let factor = kernels(h, r, s, &points[..len], &mut values);
+            (factor, fitted_slope(h, r, &points[1..len], &values[1..len]))
+        })
         .collect()
 }
 
@@ -161,6 +169,55 @@ pub fn moment_gradient(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<DVec3> {
     let g = |p: DVec3| kernel::point_kernel(p, n, y, ny).1;
     let corners: DVec3 = points[1..len].iter().map(|&p| g(p)).sum();
     Some(0.5 * (g(points[0]) + corners / (len - 1) as f64))
+}
+
+/// How `F(x -> S)` varies across a split receiver patch `r`: the gradient, in `r`'s plane,
+/// of the plane fitted (least squares) to the kernel at its corners. `None` for a leaf
+/// receiver, whose children it would be for, or a cluster at either end.
+pub fn receiver_slope(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<DVec3> {
+    let (rn, sn) = (h.node(r), h.node(s));
+    if !(rn.is_patch() && sn.is_patch()) || rn.is_leaf() {
+        return None;
+    }
+    let (points, len) = receiver_points(h, r);
+    let mut values = [0.0; 5];
+    kernels(h, r, s, &points[..len], &mut values);
+    fitted_slope(h, r, &points[1..len], &values[1..len])
+}
+
+/// The in-plane gradient of the least-squares plane through the kernel's values `f` at
+/// the corners of receiver `r`; `None` for a leaf.
+fn fitted_slope(h: &Hierarchy, r: NodeId, corners: &[DVec3], f: &[f64]) -> Option<DVec3> {
+    let rn = h.node(r);
+    if rn.is_leaf() {
+        return None;
+    }
+    let n = corners.len() as f64;
+    let mean_point = corners.iter().sum::<DVec3>() / n;
+    let mean = f.iter().sum::<f64>() / n;
+    let normal = rn.normal.as_dvec3();
+    let u = (corners[0] - mean_point)
+        .reject_from(normal)
+        .normalize_or_zero();
+    let v = normal.cross(u);
+    // Normal equations of the fit in the plane's (u, v) coordinates.
+    let (mut m, mut b) = ([0.0; 3], [0.0; 2]);
+    for (p, fk) in corners.iter().zip(f) {
+        let d = *p - mean_point;
+        let (du, dv) = (d.dot(u), d.dot(v));
+        m[0] += du * du;
+        m[1] += du * dv;
+        m[2] += dv * dv;
+        b[0] += du * (fk - mean);
+        b[1] += dv * (fk - mean);
+    }
+    let det = m[0] * m[2] - m[1] * m[1];
+    if det <= 1e-12 * (m[0] + m[2]).powi(2) {
+        return None;
+    }
+    let gu = (m[2] * b[0] - m[1] * b[1]) / det;
+    let gv = (m[0] * b[1] - m[1] * b[0]) / det;
+    Some(u * gu + v * gv)
 }
 
 /// The point of a convex polygon nearest to `p`: the nearest over its fan of triangles.
@@ -676,6 +733,51 @@ mod tests {
     }
 
     #[test]
+    fn a_receivers_slope_predicts_its_childrens_factors() {
+        // The unit square facing up and a unit square facing down 0.5 above it, beside it
+        // (x from 1 to 2): the kernel over the receiver falls away from the source by a
+        // factor of several.
+        let (mut b, m) = crate::scene::unit_square_builder();
+        b.face(
+            "source",
+            vec![
+                Vec3::new(1.0, 0.0, 0.5),
+                Vec3::new(1.0, 1.0, 0.5),
+                Vec3::new(2.0, 1.0, 0.5),
+                Vec3::new(2.0, 0.0, 0.5),
+            ],
+            m,
+        );
+        let scene = b.build().unwrap();
+        let mut h = Hierarchy::new(&scene);
+        let (floor, source) = (0, 1);
+        assert_eq!(
+            receiver_slope(&h, floor, source),
+            None,
+            "a leaf has no children"
+        );
+        let first = h.subdivide(floor);
+        let whole = patch_estimate(&h, floor, source).factor;
+        let g = receiver_slope(&h, floor, source).unwrap();
+        assert!(
+            g.x > 0.0 && g.y.abs() < 1e-9 * g.x && g.z.abs() < 1e-9 * g.x,
+            "{g}"
+        );
+        let centre = h.node(floor).centre.as_dvec3();
+        let (mut flat, mut sloped) = (0.0f64, 0.0f64);
+        for c in first..first + 4 {
+            let own = patch_estimate(&h, c, source).factor;
+            let predicted = whole + g.dot(h.node(c).centre.as_dvec3() - centre);
+            flat = flat.max((own - whole).abs() / own);
+            sloped = sloped.max((own - predicted).abs() / own);
+        }
+        // The whole's factor is more than twice the far children's own (1.7 times it
+        // above); the plane leaves an eighth of that.
+        assert!(flat > 1.0, "{flat}");
+        assert!(sloped < 0.2 * flat, "{sloped} against {flat}");
+    }
+
+    #[test]
     fn a_split_sources_children_carry_its_factor_between() {
         // A unit square facing up and a unit wall standing on its edge x = 0, facing +x: the
         // kernel rises steeply toward the shared edge, where quadrature errors are largest.
@@ -696,7 +798,9 @@ mod tests {
         assert!(h.node(floor).normal.z > 0.99 && h.node(wall).normal.x > 0.99);
         let whole = patch_estimate(&h, floor, wall).factor;
         let first = h.subdivide(wall);
-        let parts = factors(&h, floor, first..first + 4);
+        let parts: Vec<f64> = (factors(&h, floor, first..first + 4).iter())
+            .map(|p| p.0)
+            .collect();
         // The kernel is additive over the source and the receiver's points are the same, so
         // the children's factors add up to the whole's (perpendicular squares: 0.20004).
         let sum: f64 = parts.iter().sum();
@@ -739,7 +843,7 @@ mod tests {
         let radiosity = |id: NodeId| 1.0 + 2.0 * (h.node(id).centre.x - x0) as f64;
         let exact: f64 = (factors(&h, floor, leaves.iter().copied()).iter())
             .zip(&leaves)
-            .map(|(f, &l)| f * radiosity(l))
+            .map(|((f, _), &l)| f * radiosity(l))
             .sum();
         let s = h.node(source);
         let mean: f64 = leaves.iter().map(|&l| radiosity(l)).sum::<f64>() / 16.0;

@@ -24,8 +24,8 @@
 //!   model over the larger end's parts two levels down.
 //!
 //! Where a solid stands on a polygon, the part of each patch under its footprint is left out:
-//! it counts in no area, and shadow rays from a receiver, some of which start under the
-//! solid and arrive nowhere, are divided by the open fraction `u`: `V = V_rays / u`.
+//! it counts in no area, and a receiver's shadow rays start on its open part only (from
+//! under the solid they would arrive nowhere).
 //!
 //! Refinement depends on B, so passes alternate: refine with the current B, solve, and
 //! refine again until hardly any link changes. The final sweeps then gather each link
@@ -40,7 +40,15 @@
 //! ```
 //!
 //! for receivers at least the source's radius from its centre, where the point kernel `K`
-//! is near enough to linear over it.
+//! is near enough to linear over it. The receiver's side is taken to first order too: a
+//! link's factor is its average over the receiver, and the push hands each child the
+//! irradiance of the plane fitted to the kernel at the receiver's corners,
+//!
+//! ```text
+//! H_child = H_R + G_R . (c_child - c_R),   G_R = sum_links V grad F(x -> S) B_S,
+//! ```
+//!
+//! so that a large receiver's links light the part of it nearer their sources more.
 
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
 use crate::form_factor::link::{self, Link, UNKNOWN};
@@ -176,6 +184,12 @@ struct Solver<'a> {
     gradients: Vec<(u32, Vec3)>,
     /// Whether the pull keeps `moment` up: from the final sweeps on, which gather it.
     with_moments: bool,
+    /// The final links into split patches: the link's index among the links swept and
+    /// [`link::receiver_slope`] (empty until the final sweeps).
+    slopes: Vec<(u32, Vec3)>,
+    /// Per node, per channel: the gradient of the irradiance gathered over its own links
+    /// across it, W/m^3 (patches; empty until the final sweeps).
+    gathered_slope: Vec<[Vec3; 3]>,
     /// Per cluster: power along the six axes, an upper bound for the oracle.
     power: Vec<[[f64; 3]; 6]>,
     /// Per cluster: projected power `sum B A max(0, n . w)` as a lobe, what is gathered.
@@ -258,6 +272,8 @@ impl<'a> Solver<'a> {
             moment: vec![[Vec3::ZERO; 3]; n],
             gradients: Vec::new(),
             with_moments: false,
+            slopes: Vec::new(),
+            gathered_slope: Vec::new(),
             power: vec![[[0.0; 3]; 6]; clusters],
             gathered: vec![[0.0; 3]; n],
             lobes: vec![Lobe::default(); clusters],
@@ -606,9 +622,19 @@ impl<'a> Solver<'a> {
     /// the links are settled, costs twenty kernels a link and no rays. Sources with a buried
     /// child stay whole (the link's visibility already counts the covered part as unseen), and
     /// so do sources whose children are all within [`UNIFORM`] of them. The children's links
-    /// keep their parent's visibility and spread.
-    fn gather_from_children(&self, links: Vec<Link>) -> Vec<Link> {
+    /// keep their parent's visibility and spread, and its place in the order. Returns the
+    /// links and, for those into a split receiver, their slopes across it
+    /// ([`link::receiver_slope`], from the same kernels where the source's children are
+    /// taken) with their indices.
+    fn gather_from_children(&self, links: Vec<Link>) -> (Vec<Link>, Vec<(u32, Vec3)>) {
         let mut out = Vec::with_capacity(links.len() * 2);
+        let mut slopes = Vec::new();
+        let mut keep = |out: &mut Vec<Link>, l: Link, slope: Option<DVec3>| {
+            if let Some(g) = slope {
+                slopes.push((out.len() as u32, g.as_vec3()));
+            }
+            out.push(l);
+        };
         for l in links {
             let (rn, sn) = (self.h.node(l.receiver), self.h.node(l.source));
             let split = rn.is_patch()
@@ -621,19 +647,21 @@ impl<'a> Solver<'a> {
                     .all(|k| self.visible[k as usize] > 0.0)
                 && self.children_differ(l.source);
             if !split {
-                out.push(l);
+                let slope = link::receiver_slope(&self.h, l.receiver, l.source);
+                keep(&mut out, l, slope);
                 continue;
             }
             let factors = link::factors(&self.h, l.receiver, self.h.children(l.source));
-            for (k, f) in self.h.children(l.source).zip(factors) {
-                out.push(Link {
+            for (k, (f, slope)) in self.h.children(l.source).zip(factors) {
+                let child = Link {
                     source: k,
                     factor: f as f32,
                     ..l
-                });
+                };
+                keep(&mut out, child, slope);
             }
         }
-        out
+        (out, slopes)
     }
 
     /// Whether some child of `s` differs from it by more than [`UNIFORM`] of its radiosity,
@@ -691,6 +719,24 @@ impl<'a> Solver<'a> {
         }
     }
 
+    /// How the final links' irradiance varies across their receivers: `V grad F B_S` per
+    /// channel (the source's variation aside).
+    fn gather_slopes(&mut self, links: &[Link]) {
+        if self.slopes.is_empty() {
+            return;
+        }
+        self.gathered_slope.resize(self.h.len(), [Vec3::ZERO; 3]);
+        self.gathered_slope.fill([Vec3::ZERO; 3]);
+        for &(k, g) in &self.slopes {
+            let l = &links[k as usize];
+            let (b, v) = (self.b[l.source as usize], l.visibility);
+            let slope = &mut self.gathered_slope[l.receiver as usize];
+            for c in 0..3 {
+                slope[c] += g * (v * b[c] as f32);
+            }
+        }
+    }
+
     /// What the final links' sources' variation adds: `V grad_y K . M_S` per channel.
     fn gather_variation(&mut self, links: &[Link]) {
         for &(k, g) in &self.gradients {
@@ -703,10 +749,18 @@ impl<'a> Solver<'a> {
 
     /// Push: carries irradiance down to every patch (`total`). Lobes gathered by clusters
     /// are evaluated at each patch root's normal, or once at a flat cluster's, whose
-    /// irradiance then comes down as `down` with its own.
-    fn push(&mut self, id: NodeId, down: [f64; 3], bins: Lobe) {
+    /// irradiance then comes down as `down` with its own. Within a polygon, `slope` is the
+    /// gradient of what comes down from the ancestors: each child takes the irradiance at
+    /// its centre.
+    fn push(&mut self, id: NodeId, down: [f64; 3], slope: [Vec3; 3], bins: Lobe) {
         let n = self.h.node(id);
         if n.is_patch() {
+            let mut slope = slope;
+            if let Some(own) = self.gathered_slope.get(id as usize) {
+                for c in 0..3 {
+                    slope[c] += own[c];
+                }
+            }
             let mut total = self.gathered[id as usize];
             if n.depth == 0 {
                 let mut from = lobe::eval(&bins, n.normal);
@@ -718,9 +772,13 @@ impl<'a> Solver<'a> {
             }
             self.total[id as usize] = total;
             if n.children != NO_NODE {
-                let first = n.children;
+                let (first, centre) = (n.children, n.centre);
                 for c in first..first + 4 {
-                    self.push(c, total, Lobe::default());
+                    let d = self.h.node(c).centre - centre;
+                    // Irradiance is never negative, however steep the plane.
+                    let down =
+                        std::array::from_fn(|k| (total[k] + slope[k].dot(d) as f64).max(0.0));
+                    self.push(c, down, slope, Lobe::default());
                 }
             }
         } else {
@@ -734,7 +792,7 @@ impl<'a> Solver<'a> {
                 bins = Lobe::default();
             }
             for c in self.h.clusters[slot].children {
-                self.push(c, down, bins);
+                self.push(c, down, [Vec3::ZERO; 3], bins);
             }
         }
     }
@@ -893,8 +951,9 @@ impl<'a> Solver<'a> {
     fn sweep(&mut self, links: &[Link], extrapolate: f64) -> f64 {
         self.gather(links);
         self.gather_variation(links);
+        self.gather_slopes(links);
         let top = self.h.top;
-        self.push(top, [0.0; 3], Lobe::default());
+        self.push(top, [0.0; 3], [Vec3::ZERO; 3], Lobe::default());
         let (change, value) = self.pull(top, Some(extrapolate));
         if value > 0.0 {
             (change / value).sqrt()
@@ -1000,7 +1059,7 @@ pub fn solve(
     progress.start(Stage::Solve, settings.max_passes as u64);
     // B = E to begin with: the first links are made for direct light.
     let top = s.h.top;
-    s.push(top, [0.0; 3], Lobe::default());
+    s.push(top, [0.0; 3], [Vec3::ZERO; 3], Lobe::default());
     s.pull(top, Some(0.0));
     let t = Instant::now();
     let (mut links, _) = s.refine(Vec::new());
@@ -1028,11 +1087,11 @@ pub fn solve(
         }
     }
     let t = Instant::now();
-    links = s.gather_from_children(links);
-    refine_seconds += t.elapsed().as_secs_f64();
     // Sorted by receiver (as the solution keeps them), the final sweeps write the
-    // irradiance in order.
+    // irradiance in order; a split source's children take its place.
     links.sort_unstable_by_key(|l| (l.receiver, l.source));
+    (links, s.slopes) = s.gather_from_children(links);
+    refine_seconds += t.elapsed().as_secs_f64();
     s.gradients = (links.iter().enumerate())
         .filter_map(|(k, l)| {
             let g = link::moment_gradient(&s.h, l.receiver, l.source)?;
@@ -1067,6 +1126,8 @@ pub fn solve(
         + (s.moment.capacity() * std::mem::size_of::<[Vec3; 3]>()) as u64
         + (s.visible.capacity() * std::mem::size_of::<f32>()) as u64
         + (s.gradients.capacity() * std::mem::size_of::<(u32, Vec3)>()) as u64
+        + (s.slopes.capacity() * std::mem::size_of::<(u32, Vec3)>()) as u64
+        + (s.gathered_slope.capacity() * std::mem::size_of::<[Vec3; 3]>()) as u64
         + (s.power.capacity() * std::mem::size_of::<[[f64; 3]; 6]>()) as u64
         + (s.lobes.capacity() * std::mem::size_of::<Lobe>() * 2) as u64;
     let report = HierarchyReport {
