@@ -103,11 +103,15 @@ pub fn factors(
     sources: impl Iterator<Item = NodeId>,
 ) -> Vec<(f64, Option<DVec3>)> {
     let (points, len) = receiver_points(h, r);
+    let normal = h.node(r).normal.as_dvec3();
     let mut values = [0.0; 5];
     sources
         .map(|s| {
             let factor = kernels(h, r, s, &points[..len], &mut values);
-            (factor, fitted_slope(h, r, &points[1..len], &values[1..len]))
+            let slope = (!h.node(r).is_leaf())
+                .then(|| plane_slope(normal, &points[1..len], &values[1..len]))
+                .flatten();
+            (factor, slope)
         })
         .collect()
 }
@@ -182,27 +186,25 @@ pub fn receiver_slope(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<DVec3> {
     let (points, len) = receiver_points(h, r);
     let mut values = [0.0; 5];
     kernels(h, r, s, &points[..len], &mut values);
-    fitted_slope(h, r, &points[1..len], &values[1..len])
+    plane_slope(rn.normal.as_dvec3(), &points[1..len], &values[1..len])
 }
 
-/// The in-plane gradient of the least-squares plane through the kernel's values `f` at
-/// the corners of receiver `r`; `None` for a leaf.
-fn fitted_slope(h: &Hierarchy, r: NodeId, corners: &[DVec3], f: &[f64]) -> Option<DVec3> {
-    let rn = h.node(r);
-    if rn.is_leaf() {
+/// The gradient, in the plane with unit `normal`, of the least-squares plane through the
+/// values `f` at `points` (at least three, not on one line); `None` where they are.
+fn plane_slope(normal: DVec3, points: &[DVec3], f: &[f64]) -> Option<DVec3> {
+    let n = points.len() as f64;
+    if points.len() < 3 {
         return None;
     }
-    let n = corners.len() as f64;
-    let mean_point = corners.iter().sum::<DVec3>() / n;
+    let mean_point = points.iter().sum::<DVec3>() / n;
     let mean = f.iter().sum::<f64>() / n;
-    let normal = rn.normal.as_dvec3();
-    let u = (corners[0] - mean_point)
+    let u = (points[0] - mean_point)
         .reject_from(normal)
         .normalize_or_zero();
     let v = normal.cross(u);
     // Normal equations of the fit in the plane's (u, v) coordinates.
     let (mut m, mut b) = ([0.0; 3], [0.0; 2]);
-    for (p, fk) in corners.iter().zip(f) {
+    for (p, fk) in points.iter().zip(f) {
         let d = *p - mean_point;
         let (du, dv) = (d.dot(u), d.dot(v));
         m[0] += du * du;
@@ -417,28 +419,87 @@ pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) 
     (p, n.normal.as_dvec3())
 }
 
-/// Fraction of `rays` shadow rays between random points of `r` and `s` that arrive. Only
-/// pairs of points in front of both ends count: the kernel (patches) and the projected
-/// areas and bins (clusters) already weigh each end by its cosine, so a ray from the back
-/// of a sphere through its own front would count the sphere's shape twice. Ends on patches
-/// are stratified; a cluster end is drawn again, up to four times, until the
-/// pair faces. Ends are lifted by `offset` off their surfaces, toward the other end.
-///
-/// A patch receiver's rays start only where `open` holds (not under a solid standing on
-/// it): a stratified point that is covered is drawn again, uniformly, up to
-/// [`OPEN_DRAWS`] times, and skipped if it stays covered. The fraction is then the
-/// visibility of the receiver's open part, which is what its irradiance lights.
-#[allow(clippy::too_many_arguments)]
+/// How a link's shadow rays are cast.
+pub struct ShadowRays<'a> {
+    /// The scene's ray caster.
+    pub caster: &'a Visibility,
+    /// How far the rays' ends are lifted off their surfaces, toward the other end, m.
+    pub offset: f64,
+    /// Where on a patch receiver a ray may start (not under a solid standing on it).
+    pub open: &'a dyn Fn(DVec3) -> bool,
+}
+
+/// Fraction of `rays` shadow rays between random points of `r` and `s` that arrive, and
+/// the rays cast: only pairs of points in front of both ends count, and a patch
+/// receiver's rays start on its open part (`shadow.open`).
 pub fn visibility(
     h: &Hierarchy,
     r: NodeId,
     s: NodeId,
     rays: usize,
     rng: &mut Rng,
-    visibility: &Visibility,
-    offset: f64,
-    open: &dyn Fn(DVec3) -> bool,
+    shadow: &ShadowRays,
 ) -> (f32, u32) {
+    let (mut cast_rays, mut arrived) = (0u32, 0u32);
+    cast(h, r, s, rays, rng, shadow, |_, seen| {
+        cast_rays += 1;
+        arrived += seen as u32;
+    });
+    if cast_rays == 0 {
+        // Every pair fell behind one end: a sliver the kernel barely sees; leave it open.
+        return (1.0, 0);
+    }
+    (arrived as f32 / cast_rays as f32, cast_rays)
+}
+
+/// How the visibility of `s` varies across patch receiver `r`: the in-plane gradient of
+/// the least-squares plane through the outcomes (1 arrived, 0 not) of `rays` shadow rays
+/// at their starts, and the rays cast. A link's visibility is the average over its
+/// receiver; where that is split and a solid hides more of the source from one side of it
+/// (a wall patch by a block, for the ceiling), this is what tells its children apart.
+pub fn visibility_slope(
+    h: &Hierarchy,
+    r: NodeId,
+    s: NodeId,
+    rays: usize,
+    rng: &mut Rng,
+    shadow: &ShadowRays,
+) -> (Option<DVec3>, u32) {
+    let (mut starts, mut seen) = (Vec::with_capacity(rays), Vec::with_capacity(rays));
+    cast(h, r, s, rays, rng, shadow, |x, arrived| {
+        starts.push(x);
+        seen.push(arrived as u8 as f64);
+    });
+    let normal = h.node(r).normal.as_dvec3();
+    let slope = h
+        .node(r)
+        .is_patch()
+        .then(|| plane_slope(normal, &starts, &seen));
+    (slope.flatten(), starts.len() as u32)
+}
+
+/// Casts `rays` shadow rays between random points of `r` and `s`, calling `each` with
+/// every ray's receiver end and whether it arrived. Only
+/// pairs of points in front of both ends count: the kernel (patches) and the projected
+/// areas and bins (clusters) already weigh each end by its cosine, so a ray from the back
+/// of a sphere through its own front would count the sphere's shape twice. Ends on patches
+/// are stratified; a cluster end is drawn again, up to four times, until the
+/// pair faces. Ends are lifted by `offset` off their surfaces, toward the other end.
+///
+/// A patch receiver's rays start only where `shadow.open` holds (not under a solid standing
+/// on it): a stratified point that is covered is drawn again, uniformly, up to
+/// [`OPEN_DRAWS`] times, and skipped if it stays covered. What they find is then the
+/// visibility of the receiver's open part, which is what its irradiance lights.
+fn cast(
+    h: &Hierarchy,
+    r: NodeId,
+    s: NodeId,
+    rays: usize,
+    rng: &mut Rng,
+    shadow: &ShadowRays,
+    mut each: impl FnMut(DVec3, bool),
+) {
+    let open = shadow.open;
     let mut ends: [Vec<DVec3>; 2] = [Vec::new(), Vec::new()];
     for (k, id) in [r, s].into_iter().enumerate() {
         let n = h.node(id);
@@ -466,7 +527,6 @@ pub fn visibility(
     } else {
         CLUSTER_DRAWS
     };
-    let (mut cast, mut arrived) = (0u32, 0u32);
     for q in 0..rays {
         if ends[0].get(q).is_some_and(|x| x.x.is_nan()) {
             continue;
@@ -487,20 +547,12 @@ pub fn visibility(
             if fx <= 0.0 || fy <= 0.0 {
                 continue;
             }
-            let from = x + nx * offset;
-            let to = y + ny * offset;
-            cast += 1;
-            if !visibility.occluded(from.as_vec3(), to.as_vec3()) {
-                arrived += 1;
-            }
+            let from = x + nx * shadow.offset;
+            let to = y + ny * shadow.offset;
+            each(x, !shadow.caster.occluded(from.as_vec3(), to.as_vec3()));
             break;
         }
     }
-    if cast == 0 {
-        // Every pair fell behind one end: a sliver the kernel barely sees; leave it open.
-        return (1.0, 0);
-    }
-    (arrived as f32 / cast as f32, cast)
 }
 
 /// How many times a covered start of a shadow ray is drawn again on the receiver before
@@ -572,12 +624,26 @@ mod tests {
         let covered = footprints.covered(0, &h.node(floor).corners[..h.node(floor).len as usize]);
         assert!((covered - 0.8).abs() < 1e-6, "{covered}");
         let open = |x: DVec3| !footprints.covers(0, x);
+        let shadow = |open| ShadowRays {
+            caster: &rays,
+            offset: 1e-5,
+            open,
+        };
         let mut rng = Rng::for_pair(1, 2, 3);
-        let (v, cast) = visibility(&h, floor, source, 16, &mut rng, &rays, 1e-5, &open);
+        let (v, cast) = visibility(&h, floor, source, 16, &mut rng, &shadow(&open));
         assert_eq!((v, cast), (1.0, 16));
-        // Every start allowed: only the strip's fifth of them arrives.
-        let (v, _) = visibility(&h, floor, source, 64, &mut rng, &rays, 1e-5, &|_| true);
+        // Every start allowed: only the strip's fifth of them arrives, those on the side
+        // of +x, where the slope across the floor points.
+        let anywhere = shadow(&|_| true);
+        let (v, _) = visibility(&h, floor, source, 64, &mut rng, &anywhere);
         assert!((0.05..0.4).contains(&v), "{v}");
+        let (g, cast) = visibility_slope(&h, floor, source, 64, &mut rng, &anywhere);
+        let g = g.unwrap();
+        assert_eq!(cast, 64);
+        assert!(
+            g.x > 0.2 && g.y.abs() < 0.5 * g.x && g.z.abs() < 1e-6,
+            "{g}"
+        );
     }
 
     #[test]

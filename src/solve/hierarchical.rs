@@ -51,7 +51,7 @@
 //! so that a large receiver's links light the part of it nearer their sources more.
 
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
-use crate::form_factor::link::{self, Link, UNKNOWN};
+use crate::form_factor::link::{self, Link, ShadowRays, UNKNOWN};
 use crate::form_factor::lobe::{self, Lobe};
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, BURIED_FRACTION};
@@ -63,6 +63,10 @@ use crate::visibility::Visibility;
 use glam::{DVec3, Vec3};
 use std::f64::consts::PI;
 use std::time::Instant;
+
+/// Shadow rays that tell how a partly visible link's visibility varies across its split
+/// receiver (once, for the final links).
+const VISIBILITY_SLOPE_RAYS: usize = 16;
 
 /// Deepest quadtree level below an input polygon.
 const MAX_DEPTH: u8 = 20;
@@ -434,22 +438,37 @@ impl<'a> Solver<'a> {
     /// there and find a link that the open part sees wholly hidden.
     fn estimate_visibility(&mut self, r: NodeId, s: NodeId, scale: usize) -> f32 {
         let mut rng = Rng::for_pair(self.settings.seed ^ scale as u64, r as u64, s as u64);
+        let rays = scale * self.settings.shadow_rays.max(1);
+        let (v, cast) = self.with_shadow_rays(r, |h, shadow| {
+            link::visibility(h, r, s, rays, &mut rng, shadow)
+        });
+        self.rays += cast as u64;
+        v
+    }
+
+    /// [`link::visibility_slope`] of a link from [`VISIBILITY_SLOPE_RAYS`] rays.
+    fn visibility_slope(&mut self, r: NodeId, s: NodeId) -> Option<DVec3> {
+        let mut rng = Rng::for_pair(self.settings.seed ^ 0x736c_6f70, r as u64, s as u64);
+        let (slope, cast) = self.with_shadow_rays(r, |h, shadow| {
+            link::visibility_slope(h, r, s, VISIBILITY_SLOPE_RAYS, &mut rng, shadow)
+        });
+        self.rays += cast as u64;
+        slope
+    }
+
+    /// Calls `f` with the shadow rays of links into receiver `r`: they start on its part
+    /// that no footprint covers.
+    fn with_shadow_rays<T>(&self, r: NodeId, f: impl FnOnce(&Hierarchy, &ShadowRays) -> T) -> T {
         let polygon = self.h.node(r).polygon;
         let footprints = &self.footprints;
         let partly_covered = self.uncovered[r as usize] < 1.0 && self.h.node(r).is_patch();
         let open = |x: DVec3| !partly_covered || !footprints.covers(polygon, x);
-        let (v, cast) = link::visibility(
-            &self.h,
-            r,
-            s,
-            scale * self.settings.shadow_rays.max(1),
-            &mut rng,
-            self.visibility,
-            self.offset,
-            &open,
-        );
-        self.rays += cast as u64;
-        v
+        let shadow = ShadowRays {
+            caster: self.visibility,
+            offset: self.offset,
+            open: &open,
+        };
+        f(&self.h, &shadow)
     }
 
     /// The six-axis bound of a cluster source's projected power toward the weights.
@@ -623,10 +642,12 @@ impl<'a> Solver<'a> {
     /// child stay whole (the link's visibility already counts the covered part as unseen), and
     /// so do sources whose children are all within [`UNIFORM`] of them. The children's links
     /// keep their parent's visibility and spread, and its place in the order. Returns the
-    /// links and, for those into a split receiver, their slopes across it
+    /// links and, for those into a split receiver, their slopes across it with their
+    /// indices: `grad (F V) / V = grad F + (F / V) grad V`, the kernel's
     /// ([`link::receiver_slope`], from the same kernels where the source's children are
-    /// taken) with their indices.
-    fn gather_from_children(&self, links: Vec<Link>) -> (Vec<Link>, Vec<(u32, Vec3)>) {
+    /// taken) and, for links partly visible, the visibility's
+    /// ([`link::visibility_slope`]).
+    fn gather_from_children(&mut self, links: Vec<Link>) -> (Vec<Link>, Vec<(u32, Vec3)>) {
         let mut out = Vec::with_capacity(links.len() * 2);
         let mut slopes = Vec::new();
         let mut keep = |out: &mut Vec<Link>, l: Link, slope: Option<DVec3>| {
@@ -646,9 +667,20 @@ impl<'a> Solver<'a> {
                     .children(l.source)
                     .all(|k| self.visible[k as usize] > 0.0)
                 && self.children_differ(l.source);
+            let v = l.visibility as f64;
+            let partly = v > 0.0 && v < 1.0 && rn.is_patch() && sn.is_patch() && !rn.is_leaf();
+            let seen = if partly {
+                self.visibility_slope(l.receiver, l.source)
+            } else {
+                None
+            };
+            let with_seen = |slope: Option<DVec3>, f: f64| match seen {
+                Some(g) => slope.map(|k| k + g * (f / v)),
+                None => slope,
+            };
             if !split {
                 let slope = link::receiver_slope(&self.h, l.receiver, l.source);
-                keep(&mut out, l, slope);
+                keep(&mut out, l, with_seen(slope, l.factor as f64));
                 continue;
             }
             let factors = link::factors(&self.h, l.receiver, self.h.children(l.source));
@@ -658,7 +690,7 @@ impl<'a> Solver<'a> {
                     factor: f as f32,
                     ..l
                 };
-                keep(&mut out, child, slope);
+                keep(&mut out, child, with_seen(slope, f));
             }
         }
         (out, slopes)
