@@ -798,24 +798,24 @@ mod tests {
         );
     }
 
+    /// The unit square (node 0, facing up) and one more quad (node 1), as a hierarchy.
+    fn unit_square_and(quad: [Vec3; 4]) -> Hierarchy {
+        let (mut b, m) = crate::scene::unit_square_builder();
+        b.face("other", quad.to_vec(), m);
+        Hierarchy::new(&b.build().unwrap())
+    }
+
     #[test]
     fn a_receivers_slope_predicts_its_childrens_factors() {
         // The unit square facing up and a unit square facing down 0.5 above it, beside it
         // (x from 1 to 2): the kernel over the receiver falls away from the source by a
         // factor of several.
-        let (mut b, m) = crate::scene::unit_square_builder();
-        b.face(
-            "source",
-            vec![
-                Vec3::new(1.0, 0.0, 0.5),
-                Vec3::new(1.0, 1.0, 0.5),
-                Vec3::new(2.0, 1.0, 0.5),
-                Vec3::new(2.0, 0.0, 0.5),
-            ],
-            m,
-        );
-        let scene = b.build().unwrap();
-        let mut h = Hierarchy::new(&scene);
+        let mut h = unit_square_and([
+            Vec3::new(1.0, 0.0, 0.5),
+            Vec3::new(1.0, 1.0, 0.5),
+            Vec3::new(2.0, 1.0, 0.5),
+            Vec3::new(2.0, 0.0, 0.5),
+        ]);
         let (floor, source) = (0, 1);
         assert_eq!(
             receiver_slope(&h, floor, source),
@@ -847,19 +847,12 @@ mod tests {
     fn a_split_sources_children_carry_its_factor_between() {
         // A unit square facing up and a unit wall standing on its edge x = 0, facing +x: the
         // kernel rises steeply toward the shared edge, where quadrature errors are largest.
-        let (mut b, m) = crate::scene::unit_square_builder();
-        b.face(
-            "wall",
-            vec![
-                Vec3::new(0.0, 0.0, 0.0),
-                Vec3::new(0.0, 1.0, 0.0),
-                Vec3::new(0.0, 1.0, 1.0),
-                Vec3::new(0.0, 0.0, 1.0),
-            ],
-            m,
-        );
-        let scene = b.build().unwrap();
-        let mut h = Hierarchy::new(&scene);
+        let mut h = unit_square_and([
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+        ]);
         let (floor, wall) = (0, 1);
         assert!(h.node(floor).normal.z > 0.99 && h.node(wall).normal.x > 0.99);
         let whole = patch_estimate(&h, floor, wall).factor;
