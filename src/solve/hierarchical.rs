@@ -41,14 +41,16 @@
 //!
 //! for receivers at least the source's radius from its centre, where the point kernel `K`
 //! is near enough to linear over it. The receiver's side is taken to first order too: a
-//! link's factor is its average over the receiver, and the push hands each child the
-//! irradiance of the plane fitted to the kernel at the receiver's corners,
+//! link's factor and visibility are averages over the receiver, and the push hands each
+//! child the irradiance of a plane across it,
 //!
 //! ```text
-//! H_child = H_R + G_R . (c_child - c_R),   G_R = sum_links V grad F(x -> S) B_S,
+//! H_child = H_R + G_R . (c_child - c_R),   G_R = sum_links B_S (V grad F + F grad V),
 //! ```
 //!
-//! so that a large receiver's links light the part of it nearer their sources more.
+//! `grad F` fitted to the kernel at the receiver's corners and, for links partly visible,
+//! `grad V` to the outcomes of shadow rays at their starts: the part of a large receiver
+//! nearer a source, or less hidden from it, takes more of its light.
 
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
 use crate::form_factor::link::{self, Link, ShadowRays, UNKNOWN};
@@ -189,7 +191,8 @@ struct Solver<'a> {
     /// Whether the pull keeps `moment` up: from the final sweeps on, which gather it.
     with_moments: bool,
     /// The final links into split patches: the link's index among the links swept and
-    /// [`link::receiver_slope`] (empty until the final sweeps).
+    /// `grad (F V) / V` across the receiver (see [`Solver::gather_from_children`]; empty
+    /// until the final sweeps).
     slopes: Vec<(u32, Vec3)>,
     /// Per node, per channel: the gradient of the irradiance gathered over its own links
     /// across it, W/m^3 (patches; empty until the final sweeps).
@@ -751,7 +754,7 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// How the final links' irradiance varies across their receivers: `V grad F B_S` per
+    /// How the final links' irradiance varies across their receivers: `B_S grad (F V)` per
     /// channel (the source's variation aside).
     fn gather_slopes(&mut self, links: &[Link]) {
         if self.slopes.is_empty() {
