@@ -664,14 +664,12 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
 
     // Reconstruct, on a display without T-vertices: the pieces a polygon is cut into are
     // gridded apart, so their nodes do not meet along the cuts.
+    let conforming =
+        |m: &Mesh| mesh::conforming(scene, &mesh::split_cells(m, 0), mesh::EdgePoints::Anywhere);
     let (lit, reconstruct_report) = match settings.reconstruct.method {
         reconstruct::Method::Average => {
             let t = Instant::now();
-            let (display, element_of) = mesh::conforming(
-                scene,
-                &mesh::split_cells(&mesh, 0),
-                mesh::EdgePoints::Anywhere,
-            );
+            let (display, element_of) = conforming(&mesh);
             let values: Vec<[f64; 3]> = (element_of.iter())
                 .map(|&e| solution.radiosity[e as usize])
                 .collect();
@@ -688,11 +686,7 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
                     .0;
                 &finer
             };
-            let (display, _) = mesh::conforming(
-                scene,
-                &mesh::split_cells(display, 0),
-                mesh::EdgePoints::Anywhere,
-            );
+            let (display, _) = conforming(display);
             let context = TransferContext {
                 shadow_rays: settings.reconstruct.shadow_rays,
                 ..context

@@ -103,12 +103,12 @@ pub fn factors(
     sources: impl Iterator<Item = NodeId>,
 ) -> Vec<(f64, Option<DVec3>)> {
     let (points, len) = receiver_points(h, r);
-    let normal = h.node(r).normal.as_dvec3();
+    let (normal, split) = (h.node(r).normal.as_dvec3(), !h.node(r).is_leaf());
     let mut values = [0.0; 5];
     sources
         .map(|s| {
             let factor = kernels(h, r, s, &points[..len], &mut values);
-            let slope = (!h.node(r).is_leaf())
+            let slope = split
                 .then(|| plane_slope(normal, &points[1..len], &values[1..len]))
                 .flatten();
             (factor, slope)
