@@ -3,9 +3,12 @@
 //!
 //! Between two patches the coupling is the form factor from the receiver to the source,
 //! `F_RS ≈ F(x_R -> S) * V_RS`, with the closed-form point-to-polygon kernel averaged over
-//! the receiver's centroid and corners and `V_RS` the fraction of shadow rays between random points of the two that
-//! arrive. The kernel's spread over the receiver's corners bounds how far the receiver's
-//! irradiance varies over it.
+//! the receiver's centroid and corners and `V_RS ≈ sum_i K_i v_i / sum_i K_i` the
+//! visibility from shadow rays between random points of the two, each weighted by the
+//! point kernel `K_i` between its ends (the visibility that multiplies the kernel's
+//! integral, not the one averaged over the source's area; see
+//! [`super::Shot::fraction`]). The kernel's spread over the receiver's corners bounds how
+//! far the receiver's irradiance varies over it.
 //!
 //! Where a cluster takes part, surfaces are far enough apart to be treated as points: the
 //! irradiance at a patch of normal `n` from a cluster `S` in direction `w` at distance `d` is
@@ -440,16 +443,12 @@ pub fn visibility(
     rng: &mut Rng,
     shadow: &ShadowRays,
 ) -> (f32, u32) {
-    let (mut cast_rays, mut arrived) = (0u32, 0u32);
-    cast(h, r, s, rays, rng, shadow, |_, seen| {
-        cast_rays += 1;
-        arrived += seen as u32;
+    let mut shot = super::Shot::default();
+    cast(h, r, s, rays, rng, shadow, |x, y, seen| {
+        shot.add(x, y, !seen)
     });
-    if cast_rays == 0 {
-        // Every pair fell behind one end: a sliver the kernel barely sees; leave it open.
-        return (1.0, 0);
-    }
-    (arrived as f32 / cast_rays as f32, cast_rays)
+    // No pair in front of both ends: a sliver the kernel barely sees, left open.
+    (shot.fraction() as f32, shot.cast)
 }
 
 /// How the visibility of `s` varies across patch receiver `r`: the in-plane gradient of
@@ -466,7 +465,7 @@ pub fn visibility_slope(
     shadow: &ShadowRays,
 ) -> (Option<DVec3>, u32) {
     let (mut starts, mut seen) = (Vec::with_capacity(rays), Vec::with_capacity(rays));
-    cast(h, r, s, rays, rng, shadow, |x, arrived| {
+    cast(h, r, s, rays, rng, shadow, |(x, _), _, arrived| {
         starts.push(x);
         seen.push(arrived as u8 as f64);
     });
@@ -479,7 +478,7 @@ pub fn visibility_slope(
 }
 
 /// Casts `rays` shadow rays between random points of `r` and `s`, calling `each` with
-/// every ray's receiver end and whether it arrived. Only
+/// every ray's ends (points and normals, receiver first) and whether it arrived. Only
 /// pairs of points in front of both ends count: the kernel (patches) and the projected
 /// areas and bins (clusters) already weigh each end by its cosine, so a ray from the back
 /// of a sphere through its own front would count the sphere's shape twice. Ends on patches
@@ -497,7 +496,7 @@ fn cast(
     rays: usize,
     rng: &mut Rng,
     shadow: &ShadowRays,
-    mut each: impl FnMut(DVec3, bool),
+    mut each: impl FnMut((DVec3, DVec3), (DVec3, DVec3), bool),
 ) {
     let open = shadow.open;
     let mut ends: [Vec<DVec3>; 2] = [Vec::new(), Vec::new()];
@@ -549,7 +548,8 @@ fn cast(
             }
             let from = x + nx * shadow.offset;
             let to = y + ny * shadow.offset;
-            each(x, !shadow.caster.occluded(from.as_vec3(), to.as_vec3()));
+            let arrived = !shadow.caster.occluded(from.as_vec3(), to.as_vec3());
+            each((x, nx), (y, ny), arrived);
             break;
         }
     }
@@ -644,6 +644,73 @@ mod tests {
             g.x > 0.2 && g.y.abs() < 0.5 * g.x && g.z.abs() < 1e-6,
             "{g}"
         );
+    }
+
+    #[test]
+    fn visibility_weighs_each_ray_by_its_kernel() {
+        // A small wall patch 6 cm above a unit floor, and a wall 0.3 m in front of it that
+        // hides the rest of the floor: 30 % of the floor's area is seen, but the near part
+        // carries most of the kernel, and the visibility that multiplies it is the ratio of
+        // the kernels to the two parts.
+        use crate::scene::{Material, SceneBuilder};
+        let mut b = SceneBuilder::new("kernel-weighted");
+        let m = b.material(Material {
+            name: "m".into(),
+            reflectance: [0.5; 3],
+            emission: [1.0; 3],
+        });
+        let p = Vec3::new;
+        let floor = [p(0., 0., 0.), p(1., 0., 0.), p(1., 1., 0.), p(0., 1., 0.)];
+        let patch = [
+            p(0.49, 0., 0.05),
+            p(0.49, 0., 0.07),
+            p(0.51, 0., 0.07),
+            p(0.51, 0., 0.05),
+        ];
+        let wall = [
+            p(-1., 0.3, 0.),
+            p(-1., 0.3, 2.),
+            p(2., 0.3, 2.),
+            p(2., 0.3, 0.),
+        ];
+        for (name, quad) in [("floor", floor), ("patch", patch), ("wall", wall)] {
+            b.face(name, quad.to_vec(), m);
+        }
+        let scene = b.build().unwrap();
+        let h = Hierarchy::new(&scene);
+        let rays = Visibility::new(
+            &crate::pipeline::scene_triangles(&scene),
+            crate::visibility::Backend::Auto,
+        )
+        .unwrap();
+        let (source, receiver) = (h.roots_of(0).start, h.roots_of(1).start);
+        let shadow = ShadowRays {
+            caster: &rays,
+            offset: 1e-6,
+            open: &|_| true,
+        };
+        let (v, cast) = visibility(
+            &h,
+            receiver,
+            source,
+            1024,
+            &mut Rng::for_pair(1, 2, 3),
+            &shadow,
+        );
+        assert_eq!(cast, 1024);
+        let near = floor.map(|c| DVec3::new(c.x as f64, c.y.min(0.3) as f64, 0.0));
+        let whole = floor.map(|c| c.as_dvec3());
+        let (mut seen, mut all) = (0.0, 0.0);
+        for i in 0..4 {
+            for j in 0..4 {
+                let x = DVec3::new(0.4925 + 0.005 * i as f64, 0.0, 0.0525 + 0.005 * j as f64);
+                seen += kernel::point_to_polygon(x, DVec3::Y, &near, DVec3::Z);
+                all += kernel::point_to_polygon(x, DVec3::Y, &whole, DVec3::Z);
+            }
+        }
+        let exact = seen / all;
+        assert!((0.85..0.9).contains(&exact), "{exact}");
+        assert!((v as f64 - exact).abs() < 0.03, "{v} against {exact}");
     }
 
     #[test]

@@ -7,7 +7,8 @@
 //!
 //! with `F(x -> j)` the closed-form point-to-polygon factor ([`kernel`]), `x_q, w_q` a
 //! midpoint quadrature over the receiver ([`sample::receiver_points`]) and `V_ij` the
-//! fraction of stratified shadow rays between the two elements that reach their end. Pairs
+//! visibility from stratified shadow rays between the two elements, each weighted by the
+//! kernel between its ends (see [`Shot::fraction`]). Pairs
 //! that no polygon can block ([`blockers`]) cast no rays. In a closed unoccluded scene the
 //! rows sum to one exactly for any quadrature; reciprocity `A_i F_ij = A_j F_ji` holds to
 //! the quadrature's accuracy.
@@ -375,13 +376,34 @@ pub struct Shot {
     pub cast: u32,
     /// Rays blocked.
     pub blocked: u32,
+    /// Sum of the rays' kernels `cos_x cos_y / r^2`.
+    pub weight: f64,
+    /// Sum of the kernels of the rays that arrived.
+    pub arrived: f64,
 }
 
 impl Shot {
-    /// Fraction of the rays that arrived; 1 when none was cast (every target fell below
-    /// the horizon: a sliver, left unoccluded).
+    /// Counts one ray from `x` (normal `n`) to `y` (normal `ny`).
+    pub fn add(&mut self, (x, n): (DVec3, DVec3), (y, ny): (DVec3, DVec3), blocked: bool) {
+        let w = kernel::point_kernel(x, n, y, ny).0;
+        self.cast += 1;
+        self.blocked += blocked as u32;
+        self.weight += w;
+        self.arrived += if blocked { 0.0 } else { w };
+    }
+
+    /// The visibility the rays estimate, `sum_i K_i v_i / sum_i K_i`: each ray weighted
+    /// by the kernel between its ends, so that its ratio tends to the visibility that
+    /// multiplies the kernel's integral, `int K V / int K`. The plain fraction of rays
+    /// that arrive tends to the visibility averaged over the source's area instead, which
+    /// differs where the kernel is uneven: from a receiver by a large source, the near part
+    /// carries most of the kernel and a blocker farther off hides much of the area but
+    /// little of the light. 1 where no ray was cast (every target fell below the horizon: a
+    /// sliver, left unoccluded).
     pub fn fraction(&self) -> f64 {
-        if self.cast == 0 {
+        if self.weight > 0.0 {
+            self.arrived / self.weight
+        } else if self.cast == 0 {
             1.0
         } else {
             (self.cast - self.blocked) as f64 / self.cast as f64
@@ -410,9 +432,9 @@ pub fn shoot(
         if (*t - x).dot(normal) <= 0.0 {
             continue;
         }
-        shot.cast += 1;
         let end = *t + source_normal * offset;
-        shot.blocked += visibility.occluded(start, end.as_vec3()) as u32;
+        let blocked = visibility.occluded(start, end.as_vec3());
+        shot.add((x, normal), (*t, source_normal), blocked);
     }
     shot
 }

@@ -8,8 +8,9 @@
 //!
 //! with `x_i` node i's collocation point, `N_j` node j's shape function on element e
 //! ([`crate::mesh::basis`]) taken at the centroid `y_s` of each sub-cell s, `F(x -> s)` the
-//! closed-form point-to-polygon kernel of the sub-cell and `V` the fraction of shadow rays
-//! from `x_i` to the sub-cell that arrive (none where nothing can block). Each row is the
+//! closed-form point-to-polygon kernel of the sub-cell and `V` its visibility from shadow
+//! rays from `x_i` to the sub-cell, each weighted by its kernel (none where nothing can
+//! block; see [`super::Shot::fraction`]). Each row is the
 //! constant case's row for a single receiver point, over sub-cells instead of elements,
 //! spread onto the nodes by the shape functions; since they sum to one, the rows sum to
 //! one in a closed unoccluded scene.
