@@ -196,7 +196,7 @@ fn the_closed_room_absorbs_what_it_emits() {
     let out = run(&generate::room(1_000), &hierarchical(1));
     let e = &out.report.solve.energy;
     let ratio = e.absorbed[0] / e.emitted[0];
-    // Measured: 0.972 (0.957 before the sources' first moments were gathered, 0.943 before
+    // Measured: 0.973 (0.957 before the sources' first moments were gathered, 0.943 before
     // cluster links' points' model was corrected by their parts and flat clusters' lobes
     // were made exact). The rest is lost where it should be: on the backs of the light
     // panels, one-sided and so black, that hang 1 mm below the ceiling (the ceiling's link
@@ -214,5 +214,40 @@ fn the_closed_room_absorbs_what_it_emits() {
         "{} triangles for {} leaves",
         out.lit.triangles.len(),
         h.leaves
+    );
+}
+
+#[test]
+fn how_many_rays_a_link_casts_does_not_bias_its_visibility() {
+    // The room's walls and its floor and ceiling, partly hidden from one another by the
+    // table and the light panel: the share of their unoccluded coupling that the links
+    // see, from the usual shadow rays and from four times as many. They differ by 0.1, 0.7
+    // and 0.4 % at seeds 1 to 3; when 16 more rays were cast only where the first 4
+    // agreed, by 1.6 % at seed 1 (and by 7 % on one wall against Monte Carlo).
+    let scene = generate::room(1_000);
+    let seen_share = |rays: usize| {
+        let mut s = hierarchical(1);
+        s.hierarchy.shadow_rays = rays;
+        let out = run(&scene, &s);
+        let solution = out.hierarchy.expect("a hierarchical solution");
+        let h = &solution.hierarchy;
+        let (mut seen, mut all) = (0.0, 0.0);
+        for l in &solution.links {
+            let (r, s) = (h.node(l.receiver), h.node(l.source));
+            // The generator adds the floor, the ceiling, then the four walls.
+            let wall_from_floor_or_ceiling =
+                r.is_patch() && s.is_patch() && (2..6).contains(&r.polygon) && s.polygon < 2;
+            if wall_from_floor_or_ceiling {
+                seen += (r.area * l.factor * l.visibility) as f64;
+                all += (r.area * l.factor) as f64;
+            }
+        }
+        seen / all
+    };
+    let (usual, many) = (seen_share(4), seen_share(16));
+    assert!((0.8..0.95).contains(&many), "{many}");
+    assert!(
+        (usual / many - 1.0).abs() < 0.012,
+        "{usual} from the usual rays, {many} from four times as many"
     );
 }

@@ -18,7 +18,9 @@
 //! - patch to patch: `rho_R B_S A_R dF_R` (the kernel's spread over the receiver),
 //!   `rho_R dB_S A_S dF_S` (the source's own variation seen through the reverse kernel) and,
 //!   where shadow rays find the pair partly visible, `rho_R B_S A_R F_RS`, so that shadow
-//!   boundaries get small patches and open regions stay coarse;
+//!   boundaries get small patches and open regions stay coarse. A link casts 4 rays, 8
+//!   where a tenth of that last term is too large and 20 where all of it is, the number
+//!   fixed before any is cast, so that the estimate stays unbiased;
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
 //!   bounding spheres. The link's factor, the ends taken as points, is corrected by the same
 //!   model over the larger end's parts two levels down.
@@ -70,6 +72,12 @@ use std::time::Instant;
 /// receiver (once, for the final links).
 const VISIBILITY_SLOPE_RAYS: usize = 16;
 
+/// Shadow rays, in multiples of the usual, for patch links that carry more than the link
+/// tolerance allows, and for those that carry more than a tenth of it (see
+/// [`Solver::ray_scale`]).
+const MANY_RAYS: usize = 5;
+const MORE_RAYS: usize = 2;
+
 /// Deepest quadtree level below an input polygon.
 const MAX_DEPTH: u8 = 20;
 
@@ -94,7 +102,7 @@ pub struct HierarchicalSettings {
     pub link_tolerance: f64,
     /// Smallest patch edge, as a fraction of the scene's bounding-box diagonal. Default 1/200.
     pub min_edge: f64,
-    /// Shadow rays per link. Default 4.
+    /// Shadow rays per link; links that carry much get 2 or 5 times as many. Default 4.
     pub shadow_rays: usize,
     /// Most refinement passes. Default 8.
     pub max_passes: usize,
@@ -435,6 +443,23 @@ impl<'a> Solver<'a> {
         (factor + 0.5 * spread) * differs + 0.5 * spread * max3(whole)
     }
 
+    /// How many times the usual shadow rays a patch link that carries `transfer` (W) into
+    /// `r` gets: [`MANY_RAYS`] where that alone is too large, so that a partial occlusion
+    /// a few rays would miss splits it, [`MORE_RAYS`] where a tenth of it is, 1 elsewhere.
+    /// Decided before any ray is cast: casting more only where the first few agree, and
+    /// keeping the second estimate, is biased toward what stops the casting. With 4 rays,
+    /// then 16 where those agree, a link of visibility `V` is found `V - V (1 - V) (V^3 -
+    /// (1 - V)^3)` on average, 7 % low at 0.9: mostly visible links lose light.
+    fn ray_scale(&self, transfer: f64, r: NodeId) -> usize {
+        if self.too_large(transfer, r) {
+            MANY_RAYS
+        } else if self.too_large(10.0 * transfer, r) {
+            MORE_RAYS
+        } else {
+            1
+        }
+    }
+
     /// Visibility from `scale` times the shadow rays of a link, as seen from the part of the
     /// receiver that no footprint covers: rays from under a solid standing on the receiver
     /// would arrive nowhere, and where most of it is covered, all of a few rays would start
@@ -537,12 +562,7 @@ impl<'a> Solver<'a> {
             let mut changed = false;
             let transfer = rho * bs * area_r as f64 * factor as f64;
             if visibility.is_nan() && bs > 0.0 {
-                // A few rays all agreeing on a link that carries much power may have missed
-                // a partial occlusion: ask more before trusting them.
-                visibility = self.estimate_visibility(r, s, 1);
-                if (visibility == 0.0 || visibility == 1.0) && self.too_large(transfer, r) {
-                    visibility = self.estimate_visibility(r, s, 4);
-                }
+                visibility = self.estimate_visibility(r, s, self.ray_scale(transfer, r));
                 changed = true;
             }
             if visibility > 0.0 && visibility < 1.0 && self.too_large(transfer, r) {
