@@ -196,13 +196,15 @@ fn the_closed_room_absorbs_what_it_emits() {
     let out = run(&generate::room(1_000), &hierarchical(1));
     let e = &out.report.solve.energy;
     let ratio = e.absorbed[0] / e.emitted[0];
-    // Measured: 0.973 (0.957 before the sources' first moments were gathered, 0.943 before
-    // cluster links' points' model was corrected by their parts and flat clusters' lobes
-    // were made exact). The rest is lost where it should be: on the backs of the light
-    // panels, one-sided and so black, that hang 1 mm below the ceiling (the ceiling's link
-    // sums are 7 % short), and in leaves straddling the tables' contact lines.
+    // Measured: 0.979 (0.973 before each child of a split source took its own visibility,
+    // 0.949 with more rays cast only where the first few agreed, 0.957 before the sources'
+    // first moments were gathered, 0.943 before cluster links' points' model was corrected
+    // by their parts and flat clusters' lobes were made exact). Much of the rest leaves the
+    // ceiling around the light panels, which hang 1 mm below it with one-sided, black
+    // backs: patches straddling a panel's edge average its dark part above with the lit
+    // part beside it.
     assert!(
-        (0.92..1.02).contains(&ratio),
+        (0.965..1.01).contains(&ratio),
         "absorbed {ratio} of emitted: {e:?}"
     );
     let h = out.report.hierarchy.as_ref().unwrap();

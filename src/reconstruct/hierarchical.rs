@@ -8,7 +8,9 @@
 //! the links of every patch that contains `x` evaluated at `x` itself: the closed-form
 //! point-to-polygon kernel for patch sources, the point formula for cluster sources, and
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
-//! visible cast their shadow rays again from `x`. A patch source split below the level it is
+//! visible cast their shadow rays again from `x`. The four links to a split source's
+//! children are taken as one link to the source where it is far (beyond three radii),
+//! seen with the radiosity of the parts they see. A patch source split below the level it is
 //! taken at adds how its radiosity varies about its mean `B_S`, to first order: far from
 //! `x`, `grad_y K(x, c_S) . M_S` with `M_S` the first moment of its radiosity about its
 //! centre `c_S`; nearer (within three radii), the same expanded about its children's
@@ -157,9 +159,11 @@ impl Gather<'_> {
     }
 
     /// Adds the four links that start `links` as one, from their sources' parent, when they
-    /// run to all four children of one patch with one visibility (as the solver leaves the
-    /// links of a split source) and that parent is far enough from the point to be taken
-    /// whole; returns how many links it used.
+    /// run to all four children of one patch (as the solver leaves the links of a split
+    /// source) and that parent is far enough from the point to be taken whole; returns how
+    /// many links it used. Where the children's visibilities differ, the parent is seen
+    /// with their mean, weighted by the links' factors, and with the radiosity of what they
+    /// see, `sum_k F_k V_k B_k / sum_k F_k V_k`.
     fn siblings(&mut self, links: &[Link]) -> Option<usize> {
         let h = &self.solution.hierarchy;
         let [a, b, c, d, ..] = links else {
@@ -170,15 +174,32 @@ impl Gather<'_> {
             return None;
         }
         let p = h.node(parent);
-        let same = [b, c, d]
-            .iter()
-            .enumerate()
-            .all(|(i, l)| l.source == a.source + 1 + i as u32 && l.visibility == a.visibility);
+        let four = [a, b, c, d];
+        let siblings = (four.iter().enumerate())
+            .all(|(i, l)| l.source == p.children + i as u32 && !l.visibility.is_nan());
         let far = self.point.x.distance(p.centre.as_dvec3()) >= NEAR * p.radius as f64;
-        if !(a.source == p.children && same && far) || a.visibility.is_nan() {
+        if !(siblings && far) {
             return None;
         }
-        self.patch(parent, a.visibility);
+        // Each child's own visibility weighs its radiosity: the parent is seen with the
+        // links' mean visibility and the radiosity of its parts that they see.
+        let (mut fv, mut f, mut fvb) = (0.0, 0.0, [0.0; 3]);
+        for l in four {
+            let w = (l.factor * l.visibility) as f64;
+            (fv, f) = (fv + w, f + l.factor as f64);
+            let b = self.solution.radiosity[l.source as usize];
+            for k in 0..3 {
+                fvb[k] += w * b[k];
+            }
+        }
+        let same = four.iter().all(|l| l.visibility == a.visibility);
+        let seen = (!same && fv > 0.0).then(|| fvb.map(|x| x / fv));
+        let v = if same || f == 0.0 {
+            a.visibility
+        } else {
+            (fv / f) as f32
+        };
+        self.patch_seen(parent, v, seen);
         Some(4)
     }
 
@@ -186,6 +207,11 @@ impl Gather<'_> {
     /// to the point compared with its size is taken from its children, so that the
     /// radiosity varying across it (near a contact line) is resolved at the point.
     fn patch(&mut self, id: NodeId, v: f32) {
+        self.patch_seen(id, v, None);
+    }
+
+    /// [`Gather::patch`], with the source's radiosity `seen` in place of its own where given.
+    fn patch_seen(&mut self, id: NodeId, v: f32, seen: Option<[f64; 3]>) {
         let (solution, point) = (self.solution, self.point);
         let s = solution.hierarchy.node(id);
         let distance = point.x.distance(s.centre.as_dvec3()) / s.radius as f64;
@@ -219,7 +245,7 @@ impl Gather<'_> {
             v as f64
         };
         self.out.seen += f * v;
-        let b = solution.radiosity[id as usize];
+        let b = seen.unwrap_or(solution.radiosity[id as usize]);
         let variation = if s.is_leaf() {
             [0.0; 3]
         } else if distance < NEAR {

@@ -33,7 +33,8 @@
 //! refine again until hardly any link changes. The final sweeps then gather each link
 //! between patches from its source's children where the source is split:
 //! `F_RS B_S -> sum_k F_RS_k B_k`, the same geometry with the light taken from where it
-//! leaves the source. Below the level a source is gathered at, its radiosity's variation
+//! leaves the source and seen with each child's own visibility (what a blocker hides of a
+//! source is often what it darkens). Below the level a source is gathered at, its radiosity's variation
 //! is added to first order: with `M_S = int_S (B - B_S)(y - c_S) dy` its first moment about
 //! its centre, pulled up from the leaves,
 //!
@@ -77,6 +78,10 @@ const VISIBILITY_SLOPE_RAYS: usize = 16;
 /// [`Solver::ray_scale`]).
 const MANY_RAYS: usize = 5;
 const MORE_RAYS: usize = 2;
+
+/// Shadow rays, in multiples of the usual, for each child of a split source that a link is
+/// gathered from.
+const CHILD_RAYS: usize = 1;
 
 /// Deepest quadtree level below an input polygon.
 const MAX_DEPTH: u8 = 20;
@@ -655,16 +660,18 @@ impl<'a> Solver<'a> {
     }
 
     /// Replaces every link between patches whose source is split by links to the source's
-    /// children, with the same visibility: `F(R -> S) B_S` becomes `sum_k F(R -> S_k) B_k`
+    /// children: `F(R -> S) B_S` becomes `sum_k F(R -> S_k) B_k`
     /// (the kernel is additive over the source, so the geometry is unchanged). The source's
     /// average hides how its radiosity varies, and the part of it nearest the receiver is
     /// often the part the receiver itself lights (a wall by the ceiling, a floor by a
     /// block), so gathering from the average loses light at every bounce. The refinement
     /// judges this variation from the children at a few points; taking them anyway, once
-    /// the links are settled, costs twenty kernels a link and no rays. Sources with a buried
+    /// the links are settled, costs twenty kernels and sixteen rays a link. Sources with a buried
     /// child stay whole (the link's visibility already counts the covered part as unseen), and
     /// so do sources whose children are all within [`UNIFORM`] of them. The children's links
-    /// keep their parent's visibility and spread, and its place in the order. Returns the
+    /// keep their parent's spread and its place in the order, and cast their own shadow
+    /// rays ([`CHILD_RAYS`]): the part of a source that a blocker hides is often the part
+    /// it darkens. Returns the
     /// links and, for those into a split receiver, their slopes across it with their
     /// indices: `grad (F V) / V = grad F + (F / V) grad V`, the kernel's
     /// ([`link::receiver_slope`], from the same kernels where the source's children are
@@ -707,10 +714,18 @@ impl<'a> Solver<'a> {
                 continue;
             }
             let factors = link::factors(&self.h, l.receiver, self.h.children(l.source));
-            for (k, (f, slope)) in self.h.children(l.source).zip(factors) {
+            let children: Vec<NodeId> = self.h.children(l.source).collect();
+            for (k, (f, slope)) in children.into_iter().zip(factors) {
+                // The parts of a source hidden from the receiver are often those the
+                // blocker darkens (the floor under a table, seen from the ceiling): the
+                // parent's visibility with each child's radiosity would count that
+                // darkness twice. Every child casts, whatever its parent found: casting
+                // only where that was partial would bias the links toward 0 and 1.
+                let visibility = self.estimate_visibility(l.receiver, k, CHILD_RAYS);
                 let child = Link {
                     source: k,
                     factor: f as f32,
+                    visibility,
                     ..l
                 };
                 keep(&mut out, child, with_seen(slope, f));
