@@ -139,9 +139,7 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
     let mut dense = Settings::default();
     dense.solver.method = Method::GaussSeidel;
     let dense = run(&scene, &dense);
-    let mut s = hierarchical(8000);
-    s.reconstruct.display_subdivision = 1;
-    let hier = run(&scene, &s);
+    let hier = run(&scene, &hierarchical(2000));
     // Surface by surface, the area-weighted mean radiosity of the two solutions.
     let means = |out: &radiosity::pipeline::Output| {
         let mut m = vec![(0.0f64, 0.0f64); scene.surfaces.len()];
@@ -159,14 +157,16 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
         .map(|(x, y)| (y / x - 1.0).abs())
         .fold(0.0, f64::max);
     // Measured: the leaves' means agree within 16 % (lowest on the block faces, whose leaves
-    // along the floor come out dark); the gathered display scores 1.54 % on the probes
-    // against the dense solver's 1.2 % (1.50 % with near sources taken from their children
-    // down to three radii, not 1.5). Without the sources' first moments 2.34 % (ceiling
+    // along the floor come out dark); the gathered display scores 1.07 % on the probes
+    // against the dense solver's 1.2 % (1.32 % before sources that bring a vertex much of
+    // its light cast their rays again from it whatever their link found, 1.39 % before
+    // shadow rays were weighted by their kernels, fixed in number before casting and cast
+    // for each child of a split source). Without the sources' first moments 2.34 % (ceiling
     // 2.2 % low), without the blocks' footprints left out of the floor's leaves 3.0 %, and
     // with links gathering from split sources' averages rather than their children 4.0 %.
     assert!(worst < 0.2, "surface means differ by {worst}");
     let score = evaluate::score(&hier.lit, &probes, Matching::default());
-    assert!(score.overall.rel_rms < 0.02, "{}", score.overall.rel_rms);
+    assert!(score.overall.rel_rms < 0.013, "{}", score.overall.rel_rms);
     let h = hier.report.hierarchy.as_ref().unwrap();
     assert!(h.leaves > 1000 && h.links > h.leaves, "{h:?}");
 }

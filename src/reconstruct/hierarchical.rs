@@ -8,7 +8,9 @@
 //! the links of every patch that contains `x` evaluated at `x` itself: the closed-form
 //! point-to-polygon kernel for patch sources, the point formula for cluster sources, and
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
-//! visible cast their shadow rays again from `x`. The four links to a split source's
+//! visible cast their shadow rays again from `x`, and so does every patch source that would
+//! bring a tenth of the leaf's irradiance unoccluded, whatever its link found, with five
+//! times the rays (twice for a hundredth). The four links to a split source's
 //! children are taken as one link to the source where it is far (beyond three radii),
 //! seen with the radiosity of the parts they see. A patch source split below the level it is
 //! taken at adds how its radiosity varies about its mean `B_S`, to first order: far from
@@ -26,6 +28,10 @@ use crate::visibility::Visibility;
 use glam::DVec3;
 use std::f64::consts::PI;
 
+fn max3(v: [f64; 3]) -> f64 {
+    v[0].max(v[1]).max(v[2])
+}
+
 /// Sources nearer the point than this many times their radius take their variation from
 /// their children's radiosity and moments rather than from their own moment.
 const NEAR: f64 = 3.0;
@@ -33,6 +39,15 @@ const NEAR: f64 = 3.0;
 /// Sources nearer the point than this many times their radius are taken from their
 /// children.
 const NEAREST: f64 = 1.5;
+
+/// A source that would bring more than this share of its point's leaf's irradiance
+/// unoccluded casts its shadow rays again from the point, [`MANY_RAYS`] times the usual,
+/// whatever its link found; one that would bring more than [`SOME`] of it, and is partly
+/// visible, [`MORE_RAYS`] times.
+const MUCH: f64 = 0.1;
+const SOME: f64 = 0.01;
+const MANY_RAYS: usize = 5;
+const MORE_RAYS: usize = 2;
 
 /// A point on a surface.
 #[derive(Clone, Copy, Debug)]
@@ -72,11 +87,19 @@ pub fn radiosity_at(
     let Some(leaf) = h.locate(point.polygon, point.x.as_vec3()) else {
         return PointRadiosity::default();
     };
+    let material = h.node(leaf).material;
+    let (rho, e) = (solution.reflectance(material), solution.exitance(material));
+    let b = solution.radiosity[leaf as usize];
+    let reference = (0..3)
+        .filter(|&k| rho[k] > 1e-3)
+        .map(|k| (b[k] - e[k]) / rho[k])
+        .fold(0.0, f64::max);
     let mut gather = Gather {
         solution,
         point,
         visibility,
         shadow_rays,
+        reference,
         offset,
         rng,
         targets: Vec::new(),
@@ -96,8 +119,6 @@ pub fn radiosity_at(
         root = id;
         id = h.node(id).parent;
     }
-    let material = h.node(leaf).material;
-    let (rho, e) = (solution.reflectance(material), solution.exitance(material));
     let (from, h) = (solution.from_clusters(root), gather.irradiance);
     let mut out = gather.out;
     out.radiosity = std::array::from_fn(|k| e[k] + rho[k] * (h[k] + from[k]));
@@ -110,6 +131,8 @@ struct Gather<'a> {
     point: &'a Point,
     visibility: &'a Visibility,
     shadow_rays: usize,
+    /// The irradiance the solver found at the point's leaf, W/m^2.
+    reference: f64,
     offset: f64,
     rng: &'a mut Rng,
     targets: Vec<DVec3>,
@@ -229,13 +252,26 @@ impl Gather<'_> {
             return;
         }
         self.out.unoccluded += f;
-        let v = if v > 0.0 && v < 1.0 && self.shadow_rays > 0 {
+        let b = seen.unwrap_or(solution.radiosity[id as usize]);
+        // What the source would bring unoccluded, against the leaf's irradiance: where that
+        // is much, the point's own rays, and more of them, decide, whatever the link's
+        // found (its rays start anywhere on its receiver, and a few of them may all miss a
+        // shadow's edge that the point lies in).
+        let share = f * max3(b) / self.reference.max(1e-300);
+        let v = if (share > MUCH || (v > 0.0 && v < 1.0)) && self.shadow_rays > 0 {
+            let rays = if share > MUCH {
+                MANY_RAYS
+            } else if share > SOME {
+                MORE_RAYS
+            } else {
+                1
+            };
             let shot = shoot(
                 self.visibility,
                 self.offset,
                 (point.x, point.normal),
                 (corners, normal),
-                self.shadow_rays,
+                rays * self.shadow_rays,
                 self.rng,
                 &mut self.targets,
             );
@@ -245,7 +281,6 @@ impl Gather<'_> {
             v as f64
         };
         self.out.seen += f * v;
-        let b = seen.unwrap_or(solution.radiosity[id as usize]);
         let variation = if s.is_leaf() {
             [0.0; 3]
         } else if distance < NEAR {
