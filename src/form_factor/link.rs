@@ -566,52 +566,20 @@ const CLUSTER_DRAWS: usize = 4;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::Scene;
 
-    #[test]
-    fn shadow_rays_start_on_the_open_part_of_a_covered_receiver() {
-        // A 2 m floor, a box 0.1 m high standing on four fifths of it (x < 0.6), and a
-        // source right above the open strip: from the strip every ray arrives, from under
-        // the box none does.
-        use crate::mesh::contact::Footprints;
+    /// A scene of `faces`, all of one material, with its hierarchy and ray caster.
+    fn faces_with_rays(faces: Vec<(&str, Vec<Vec3>)>) -> (Scene, Hierarchy, Visibility) {
         use crate::scene::{Material, SceneBuilder};
-        let mut b = SceneBuilder::new("covered");
+        let mut b = SceneBuilder::new("faces");
         let m = b.material(Material {
             name: "m".into(),
             reflectance: [0.5; 3],
             emission: [1.0; 3],
         });
-        let p = Vec3::new;
-        let (x0, x1, y0, y1, z0, z1) = (-1.0, 0.6, -1.0, 1.0, -1.0, -0.9);
-        b.face(
-            "floor",
-            vec![
-                p(-1., -1., z0),
-                p(1., -1., z0),
-                p(1., 1., z0),
-                p(-1., 1., z0),
-            ],
-            m,
-        );
-        let box_faces = [
-            vec![p(x0, y0, z1), p(x1, y0, z1), p(x1, y1, z1), p(x0, y1, z1)],
-            vec![p(x1, y0, z0), p(x1, y1, z0), p(x1, y1, z1), p(x1, y0, z1)],
-            vec![p(x0, y0, z0), p(x0, y0, z1), p(x0, y1, z1), p(x0, y1, z0)],
-            vec![p(x0, y0, z0), p(x1, y0, z0), p(x1, y0, z1), p(x0, y0, z1)],
-            vec![p(x0, y1, z0), p(x0, y1, z1), p(x1, y1, z1), p(x1, y1, z0)],
-        ];
-        for f in box_faces {
-            b.face("box", f, m);
+        for (name, face) in faces {
+            b.face(name, face, m);
         }
-        b.face(
-            "source",
-            vec![
-                p(0.6, -0.2, 1.),
-                p(0.6, 0.2, 1.),
-                p(1., 0.2, 1.),
-                p(1., -0.2, 1.),
-            ],
-            m,
-        );
         let scene = b.build().unwrap();
         let h = Hierarchy::new(&scene);
         let rays = Visibility::new(
@@ -619,6 +587,41 @@ mod tests {
             crate::visibility::Backend::Auto,
         )
         .unwrap();
+        (scene, h, rays)
+    }
+
+    #[test]
+    fn shadow_rays_start_on_the_open_part_of_a_covered_receiver() {
+        // A 2 m floor, a box 0.1 m high standing on four fifths of it (x < 0.6), and a
+        // source right above the open strip: from the strip every ray arrives, from under
+        // the box none does.
+        use crate::mesh::contact::Footprints;
+        let p = Vec3::new;
+        let (x0, x1, y0, y1, z0, z1) = (-1.0, 0.6, -1.0, 1.0, -1.0, -0.9);
+        let floor = vec![
+            p(-1., -1., z0),
+            p(1., -1., z0),
+            p(1., 1., z0),
+            p(-1., 1., z0),
+        ];
+        let mut faces = vec![("floor", floor)];
+        for f in [
+            vec![p(x0, y0, z1), p(x1, y0, z1), p(x1, y1, z1), p(x0, y1, z1)],
+            vec![p(x1, y0, z0), p(x1, y1, z0), p(x1, y1, z1), p(x1, y0, z1)],
+            vec![p(x0, y0, z0), p(x0, y0, z1), p(x0, y1, z1), p(x0, y1, z0)],
+            vec![p(x0, y0, z0), p(x1, y0, z0), p(x1, y0, z1), p(x0, y0, z1)],
+            vec![p(x0, y1, z0), p(x0, y1, z1), p(x1, y1, z1), p(x1, y1, z0)],
+        ] {
+            faces.push(("box", f));
+        }
+        let source = vec![
+            p(0.6, -0.2, 1.),
+            p(0.6, 0.2, 1.),
+            p(1., 0.2, 1.),
+            p(1., -0.2, 1.),
+        ];
+        faces.push(("source", source));
+        let (scene, h, rays) = faces_with_rays(faces);
         let footprints = Footprints::find(&scene, 0.0);
         let (floor, source) = (h.roots_of(0).start, h.roots_of(6).start);
         let covered = footprints.covered(0, &h.node(floor).corners[..h.node(floor).len as usize]);
@@ -652,13 +655,6 @@ mod tests {
         // hides the rest of the floor: 30 % of the floor's area is seen, but the near part
         // carries most of the kernel, and the visibility that multiplies it is the ratio of
         // the kernels to the two parts.
-        use crate::scene::{Material, SceneBuilder};
-        let mut b = SceneBuilder::new("kernel-weighted");
-        let m = b.material(Material {
-            name: "m".into(),
-            reflectance: [0.5; 3],
-            emission: [1.0; 3],
-        });
         let p = Vec3::new;
         let floor = [p(0., 0., 0.), p(1., 0., 0.), p(1., 1., 0.), p(0., 1., 0.)];
         let patch = [
@@ -673,16 +669,9 @@ mod tests {
             p(2., 0.3, 2.),
             p(2., 0.3, 0.),
         ];
-        for (name, quad) in [("floor", floor), ("patch", patch), ("wall", wall)] {
-            b.face(name, quad.to_vec(), m);
-        }
-        let scene = b.build().unwrap();
-        let h = Hierarchy::new(&scene);
-        let rays = Visibility::new(
-            &crate::pipeline::scene_triangles(&scene),
-            crate::visibility::Backend::Auto,
-        )
-        .unwrap();
+        let faces = [("floor", floor), ("patch", patch), ("wall", wall)];
+        let (_, h, rays) =
+            faces_with_rays(faces.map(|(name, quad)| (name, quad.to_vec())).to_vec());
         let (source, receiver) = (h.roots_of(0).start, h.roots_of(1).start);
         let shadow = ShadowRays {
             caster: &rays,
