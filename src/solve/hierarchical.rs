@@ -714,8 +714,7 @@ impl<'a> Solver<'a> {
                 continue;
             }
             let factors = link::factors(&self.h, l.receiver, self.h.children(l.source));
-            let children: Vec<NodeId> = self.h.children(l.source).collect();
-            for (k, (f, slope)) in children.into_iter().zip(factors) {
+            for (k, (f, slope)) in self.h.children(l.source).zip(factors) {
                 // The parts of a source hidden from the receiver are often those the
                 // blocker darkens (the floor under a table, seen from the ceiling): the
                 // parent's visibility with each child's radiosity would count that
