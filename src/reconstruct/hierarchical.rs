@@ -23,14 +23,10 @@ use crate::form_factor::link::{self, Link};
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, shoot};
 use crate::mesh::hierarchy::{axis_weights, NodeId, NO_NODE};
-use crate::solve::hierarchical::HierarchicalSolution;
+use crate::solve::hierarchical::{max3, HierarchicalSolution, MANY_RAYS, MORE_RAYS};
 use crate::visibility::Visibility;
 use glam::DVec3;
 use std::f64::consts::PI;
-
-fn max3(v: [f64; 3]) -> f64 {
-    v[0].max(v[1]).max(v[2])
-}
 
 /// Sources nearer the point than this many times their radius take their variation from
 /// their children's radiosity and moments rather than from their own moment.
@@ -41,13 +37,11 @@ const NEAR: f64 = 3.0;
 const NEAREST: f64 = 1.5;
 
 /// A source that would bring more than this share of its point's leaf's irradiance
-/// unoccluded casts its shadow rays again from the point, [`MANY_RAYS`] times the usual,
-/// whatever its link found; one that would bring more than [`SOME`] of it, and is partly
-/// visible, [`MORE_RAYS`] times.
+/// unoccluded casts its shadow rays again from the point, [`MANY_RAYS`] times the usual
+/// (as the solver's links that carry much), whatever its link found; one that would bring
+/// more than [`SOME`] of it, and is partly visible, [`MORE_RAYS`] times.
 const MUCH: f64 = 0.1;
 const SOME: f64 = 0.01;
-const MANY_RAYS: usize = 5;
-const MORE_RAYS: usize = 2;
 
 /// A point on a surface.
 #[derive(Clone, Copy, Debug)]
@@ -204,23 +198,27 @@ impl Gather<'_> {
         if !(siblings && far) {
             return None;
         }
+        if four.iter().all(|l| l.visibility == a.visibility) {
+            self.patch(parent, a.visibility);
+            return Some(4);
+        }
         // Each child's own visibility weighs its radiosity: the parent is seen with the
         // links' mean visibility and the radiosity of its parts that they see.
-        let (mut fv, mut f, mut fvb) = (0.0, 0.0, [0.0; 3]);
+        let (mut f, mut fv, mut fvb) = (0.0, 0.0, [0.0; 3]);
         for l in four {
             let w = (l.factor * l.visibility) as f64;
-            (fv, f) = (fv + w, f + l.factor as f64);
+            f += l.factor as f64;
+            fv += w;
             let b = self.solution.radiosity[l.source as usize];
             for k in 0..3 {
                 fvb[k] += w * b[k];
             }
         }
-        let same = four.iter().all(|l| l.visibility == a.visibility);
-        let seen = (!same && fv > 0.0).then(|| fvb.map(|x| x / fv));
-        let v = if same || f == 0.0 {
-            a.visibility
-        } else {
+        let seen = (fv > 0.0).then(|| fvb.map(|x| x / fv));
+        let v = if f > 0.0 {
             (fv / f) as f32
+        } else {
+            a.visibility
         };
         self.patch_seen(parent, v, seen);
         Some(4)

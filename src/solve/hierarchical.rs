@@ -34,9 +34,9 @@
 //! between patches from its source's children where the source is split:
 //! `F_RS B_S -> sum_k F_RS_k B_k`, the same geometry with the light taken from where it
 //! leaves the source and seen with each child's own visibility (what a blocker hides of a
-//! source is often what it darkens). Below the level a source is gathered at, its radiosity's variation
-//! is added to first order: with `M_S = int_S (B - B_S)(y - c_S) dy` its first moment about
-//! its centre, pulled up from the leaves,
+//! source is often what it darkens). Below the level a source is gathered at, its
+//! radiosity's variation is added to first order: with `M_S = int_S (B - B_S)(y - c_S) dy`
+//! its first moment about its centre, pulled up from the leaves,
 //!
 //! ```text
 //! int_S K(x, y) B(y) dy ≈ F(x -> S) B_S + grad_y K(x, c_S) . M_S,
@@ -75,9 +75,10 @@ const VISIBILITY_SLOPE_RAYS: usize = 16;
 
 /// Shadow rays, in multiples of the usual, for patch links that carry more than the link
 /// tolerance allows, and for those that carry more than a tenth of it (see
-/// [`Solver::ray_scale`]).
-const MANY_RAYS: usize = 5;
-const MORE_RAYS: usize = 2;
+/// [`Solver::ray_scale`]); the display takes the same for the sources that bring a point
+/// much of its light.
+pub(crate) const MANY_RAYS: usize = 5;
+pub(crate) const MORE_RAYS: usize = 2;
 
 /// Shadow rays, in multiples of the usual, for each child of a split source that a link is
 /// gathered from.
@@ -242,7 +243,8 @@ enum Candidate {
     Existing(Link),
 }
 
-fn max3(v: [f64; 3]) -> f64 {
+/// The largest of three channels.
+pub(crate) fn max3(v: [f64; 3]) -> f64 {
     v[0].max(v[1]).max(v[2])
 }
 
@@ -666,16 +668,15 @@ impl<'a> Solver<'a> {
     /// often the part the receiver itself lights (a wall by the ceiling, a floor by a
     /// block), so gathering from the average loses light at every bounce. The refinement
     /// judges this variation from the children at a few points; taking them anyway, once
-    /// the links are settled, costs twenty kernels and sixteen rays a link. Sources with a buried
-    /// child stay whole (the link's visibility already counts the covered part as unseen), and
-    /// so do sources whose children are all within [`UNIFORM`] of them. The children's links
-    /// keep their parent's spread and its place in the order, and cast their own shadow
-    /// rays ([`CHILD_RAYS`]): the part of a source that a blocker hides is often the part
-    /// it darkens. Returns the
-    /// links and, for those into a split receiver, their slopes across it with their
-    /// indices: `grad (F V) / V = grad F + (F / V) grad V`, the kernel's
-    /// ([`link::receiver_slope`], from the same kernels where the source's children are
-    /// taken) and, for links partly visible, the visibility's
+    /// the links are settled, costs twenty kernels and sixteen rays a link. Sources with a
+    /// buried child stay whole (the link's visibility already counts the covered part as
+    /// unseen), and so do sources whose children are all within [`UNIFORM`] of them. The
+    /// children's links keep their parent's spread and its place in the order, and cast
+    /// their own shadow rays ([`CHILD_RAYS`]): the part of a source that a blocker hides is
+    /// often the part it darkens. Returns the links and, for those into a split receiver,
+    /// their slopes across it with their indices: `grad (F V) / V = grad F + (F / V) grad
+    /// V`, the kernel's ([`link::receiver_slope`], from the same kernels where the source's
+    /// children are taken) and, for links partly visible, the visibility's
     /// ([`link::visibility_slope`]).
     fn gather_from_children(&mut self, links: Vec<Link>) -> (Vec<Link>, Vec<(u32, Vec3)>) {
         let mut out = Vec::with_capacity(links.len() * 2);
