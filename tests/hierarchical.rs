@@ -1,6 +1,7 @@
 //! Hierarchical radiosity: the furnace and energy balance in a closed cube and a closed
-//! furnished room, agreement with the dense solver on the Cornell box, and link counts that
-//! grow sub-quadratically with the scene.
+//! furnished room, agreement with the dense solver on the Cornell box, no leaf receiving
+//! more than its links could bring, and link counts that grow sub-quadratically with the
+//! scene.
 
 mod common;
 
@@ -8,6 +9,7 @@ use common::{case_scene, data, run};
 use glam::Vec3;
 use radiosity::evaluate::{self, Matching};
 use radiosity::form_factor::kernel::point_to_polygon;
+use radiosity::mesh::hierarchy::NO_NODE;
 use radiosity::mesh::Resolution;
 use radiosity::pipeline::Settings;
 use radiosity::scene::{cornell_box, generate, Material, SceneBuilder};
@@ -169,6 +171,63 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
     assert!(score.overall.rel_rms < 0.013, "{}", score.overall.rel_rms);
     let h = hier.report.hierarchy.as_ref().unwrap();
     assert!(h.leaves > 1000 && h.links > h.leaves, "{h:?}");
+}
+
+#[test]
+fn no_leaf_receives_more_than_its_links_bring_unoccluded() {
+    // The solver carries each link's irradiance across its receiver along how the kernel
+    // and the visibility vary over it, to every leaf below. Where a sliver of a source
+    // shows, the visibility's slope (a plane through a few rays' outcomes) over the small
+    // visibility once brought some leaves twice what every link above them could bring
+    // unoccluded (seed 2; at seed 3 it made the tall block's face by the floor 43 % too
+    // green, from the green wall). Measured now: at most 0.86 of it.
+    let scene = cornell_box();
+    for seed in 1..=3 {
+        let mut settings = hierarchical(1);
+        settings.hierarchy.seed = seed;
+        let out = run(&scene, &settings);
+        let solution = out.hierarchy.expect("a hierarchical solution");
+        let h = &solution.hierarchy;
+        let mut worst = 0.0f64;
+        for id in 0..h.len() as u32 {
+            if !h.node(id).is_leaf() || solution.is_buried(id) {
+                continue;
+            }
+            // What the links of the leaf and of each patch above it bring, unoccluded, at
+            // the point of the receiver that the kernel favours most.
+            let (mut bound, mut a, mut root) = ([0.0; 3], id, id);
+            while a != NO_NODE && h.node(a).is_patch() {
+                let r = h.node(a);
+                for l in solution.links_of(a) {
+                    let s = h.node(l.source);
+                    let most = if s.is_patch() {
+                        solution.radiosity[l.source as usize]
+                    } else {
+                        let w = (r.centre - s.centre).normalize();
+                        solution.cluster_intensity(l.source, w)
+                    };
+                    let f = (l.factor + l.spread / r.area) as f64;
+                    for c in 0..3 {
+                        bound[c] += f * most[c];
+                    }
+                }
+                root = a;
+                a = r.parent;
+            }
+            let from = solution.from_clusters(root);
+            let material = h.node(id).material;
+            let (rho, e) = (solution.reflectance(material), solution.exitance(material));
+            let b = solution.radiosity[id as usize];
+            for c in (0..3).filter(|&c| rho[c] > 0.05) {
+                let received = (b[c] - e[c]) / rho[c];
+                worst = worst.max(received / (bound[c] + from[c]).max(1e-9));
+            }
+        }
+        assert!(
+            worst < 1.0,
+            "seed {seed}: a leaf receives {worst} times the bound"
+        );
+    }
 }
 
 #[test]

@@ -705,9 +705,17 @@ impl<'a> Solver<'a> {
             } else {
                 None
             };
-            let with_seen = |slope: Option<DVec3>, f: f64| match seen {
-                Some(g) => slope.map(|k| k + g * (f / v)),
-                None => slope,
+            // However noisy the rays' plane fit (and `f / v` is large where a sliver of the
+            // source shows), a link's irradiance carried linearly across its receiver
+            // stays non-negative: `|grad (F V)| <= F V / r`, and the slope kept is
+            // `grad (F V) / V`.
+            let radius = self.h.node(l.receiver).radius as f64;
+            let with_seen = |slope: Option<DVec3>, f: f64| {
+                let slope = match seen {
+                    Some(g) => slope.map(|k| k + g * (f / v)),
+                    None => slope,
+                };
+                slope.map(|g| g.clamp_length_max(f / radius))
             };
             if !split {
                 let slope = link::receiver_slope(&self.h, l.receiver, l.source);
