@@ -61,7 +61,128 @@ pub fn edge_term(x: DVec3, n: DVec3, a: DVec3, b: DVec3) -> f64 {
     if len <= 1e-300 {
         return 0.0;
     }
-    len.atan2(a.dot(b)) * n.dot(c) / len
+    angle(len, a.dot(b)) * n.dot(c) / len
+}
+
+/// `tan(pi / 8)`: the reduced argument of [`angle`] stays within it.
+const TAN_PI_8: f64 = 0.414_213_562_373_095_03;
+
+/// `atan(w) / w` as a polynomial in `w^2` for `|w| <= tan(pi / 8)`: a least-squares fit at
+/// Chebyshev nodes, within 2e-15 relative of `atan` there.
+const ATAN: [f64; 10] = [
+    0.999_999_999_999_999,
+    -0.333_333_333_332_433_87,
+    0.199_999_999_806_393_02,
+    -0.142_857_127_645_245_97,
+    0.111_110_513_738_830_91,
+    -0.090_895_658_984_516_64,
+    0.076_738_427_147_888,
+    -0.065_075_319_858_813_94,
+    0.050_289_980_918_241_765,
+    -0.025_364_834_370_921_047,
+];
+
+/// `atan2(y, x)` for `y >= 0`, an angle in `[0, pi]`, to within a few units in the last
+/// place. Each edge of every kernel takes one, and libm's correctly rounded `atan2` cost
+/// twice as much: a multiple of `pi / 4` takes the angle to within `pi / 8` of it, where
+/// the series is short.
+fn angle(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    let (base, w) = if y <= TAN_PI_8 * x.abs() {
+        (if x > 0.0 { 0.0 } else { PI }, y / x)
+    } else if x.abs() <= TAN_PI_8 * y {
+        (FRAC_PI_2, -x / y)
+    } else if x > 0.0 {
+        (FRAC_PI_4, (y - x) / (y + x))
+    } else {
+        (3.0 * FRAC_PI_4, (x + y) / (x - y))
+    };
+    let z = w * w;
+    let (z2, c) = (z * z, &ATAN);
+    let z4 = z2 * z2;
+    let low = (c[0] + c[1] * z) + z2 * (c[2] + c[3] * z);
+    let high = (c[4] + c[5] * z) + z2 * (c[6] + c[7] * z);
+    base + w * (low + z4 * (high + z4 * (c[8] + c[9] * z)))
+}
+
+/// Sources at least this many times their radius from the point are integrated by
+/// [`point_to_far_polygon`]: there it is within 0.5 % of the closed form (0.05 % on
+/// average), and the error falls as the fourth power of the source's size over its
+/// distance.
+pub const FAR: f64 = 4.0;
+
+/// The unoccluded factor from (`x`, `n`) to a patch of 3 or 4 `corners` with the given
+/// `centre` and `radius`: [`point_to_far_polygon`] where the patch is [`FAR`] and above the
+/// horizon of `x`, [`point_to_polygon`] elsewhere.
+pub fn point_to_patch(
+    x: DVec3,
+    n: DVec3,
+    corners: &[DVec3],
+    normal: DVec3,
+    (centre, radius): (DVec3, f64),
+) -> f64 {
+    if x.distance_squared(centre) >= (FAR * radius).powi(2)
+        && needs_no_clipping(x, n, corners, normal)
+    {
+        point_to_far_polygon(x, n, corners, normal)
+    } else {
+        point_to_polygon(x, n, corners, normal)
+    }
+}
+
+/// The points of the 2 x 2 Gauss rule on `[0, 1]`, `(1 -+ 1 / sqrt 3) / 2`.
+const GAUSS: [f64; 2] = [0.211_324_865_405_187_1, 0.788_675_134_594_812_9];
+
+/// The six-point rule of degree 4 on a triangle (Dunavant 1985): each entry is a
+/// barycentric weight `a` for one corner (`(1 - a) / 2` for the other two), taken at all
+/// three corners, and the weight of each of those three points.
+const TRIANGLE_RULE: [(f64, f64); 2] = [
+    (0.108_103_018_168_070, 0.223_381_589_678_011),
+    (0.816_847_572_980_459, 0.109_951_743_655_322),
+];
+
+/// The unoccluded factor from (`x`, `n`) to a convex planar polygon of 3 or 4 corners, by
+/// quadrature of the point kernel: the 2 x 2 Gauss rule over a quad's bilinear map, the
+/// six-point rule of degree 4 over a triangle. A few point kernels cost a fifth of
+/// [`point_to_polygon`]'s arctangents, and agree with it where the polygon is [`FAR`]
+/// and wholly above the horizon of `x` (nothing is clipped: the kernel is smooth on it).
+pub fn point_to_far_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> f64 {
+    let value = |y: DVec3| {
+        let d = y - x;
+        let (a, b, q) = (n.dot(d), -polygon_normal.dot(d), d.length_squared());
+        if a <= 0.0 || b <= 0.0 {
+            0.0
+        } else {
+            a * b / (q * q)
+        }
+    };
+    let sum = if let &[p0, p1, p2, p3] = polygon {
+        // The bilinear map's Jacobian at each point weighs it: a split quad need not be a
+        // parallelogram.
+        let mut sum = 0.0;
+        for v in GAUSS {
+            for u in GAUSS {
+                let du = (p1 - p0) * (1.0 - v) + (p2 - p3) * v;
+                let dv = (p3 - p0) * (1.0 - u) + (p2 - p1) * u;
+                let y = (p0 * (1.0 - u) + p1 * u) * (1.0 - v) + (p3 * (1.0 - u) + p2 * u) * v;
+                sum += 0.25 * polygon_normal.dot(du.cross(dv)) * value(y);
+            }
+        }
+        sum
+    } else {
+        let [p0, p1, p2] = [polygon[0], polygon[1], polygon[2]];
+        let area = 0.5 * polygon_normal.dot((p1 - p0).cross(p2 - p0));
+        let mut sum = 0.0;
+        for &(a, w) in &TRIANGLE_RULE {
+            let b = 0.5 * (1.0 - a);
+            let each = value(a * p0 + b * (p1 + p2))
+                + value(a * p1 + b * (p2 + p0))
+                + value(a * p2 + b * (p0 + p1));
+            sum += w * area * each;
+        }
+        sum
+    };
+    sum / PI
 }
 
 /// Whether every part of `polygon` can be summed without clipping: x strictly in front of it,
@@ -146,6 +267,73 @@ mod tests {
         for ((px, py), expected) in cases {
             let f = point_to_polygon(DVec3::new(px, py, 0.0), DVec3::Z, &square, -DVec3::Z);
             assert!((f - expected).abs() < 1e-8, "{f} vs {expected}");
+        }
+    }
+
+    #[test]
+    fn the_angle_is_atan2_to_a_few_units_in_the_last_place() {
+        // Both signs of x, every sector's boundary, and the ends 0 and pi.
+        let mut worst: f64 = 0.0;
+        for k in 0..=100_000 {
+            let theta = PI * k as f64 / 100_000.0;
+            let (y, x) = (theta.sin().abs() * 3.7, theta.cos() * 3.7);
+            let (got, want) = (angle(y, x), y.atan2(x));
+            worst = worst.max((got - want).abs() / want.max(f64::MIN_POSITIVE));
+        }
+        assert!(worst < 5e-15, "worst relative error {worst:e}");
+        assert_eq!(angle(0.0, 1.0), 0.0);
+        assert_eq!(angle(0.0, -1.0), PI);
+        assert!((angle(1e-200, 1.0) - 1e-200).abs() < 1e-214);
+    }
+
+    #[test]
+    fn far_polygons_quadrature_agrees_with_the_closed_form() {
+        use crate::form_factor::sample::Rng;
+        let mut rng = Rng::for_pair(7, 0, 0);
+        let mut unit = || {
+            let v = DVec3::new(rng.next_f64(), rng.next_f64(), rng.next_f64()) * 2.0 - 1.0;
+            v.normalize()
+        };
+        // A trapezoid (not a parallelogram) and a triangle in the plane z = 0, facing +z.
+        let quad = [(0., 0.), (1., 0.), (0.8, 0.6), (0.1, 0.7)];
+        let triangle = [(0., 0.), (1., 0.), (0.3, 0.9)];
+        for shape in [&quad[..], &triangle[..]] {
+            let corners: Vec<DVec3> = shape.iter().map(|&(a, b)| DVec3::new(a, b, 0.)).collect();
+            let centre = corners.iter().sum::<DVec3>() / corners.len() as f64;
+            let radius = corners
+                .iter()
+                .map(|c| c.distance(centre))
+                .fold(0.0, f64::max);
+            let (mut worst, mut mean, mut count) = (0.0f64, 0.0, 0);
+            let mut far_worst = 0.0f64;
+            while count < 400 {
+                let (mut dir, mut n) = (unit(), unit());
+                dir.z = dir.z.abs().max(0.1);
+                let x = centre + dir.normalize() * FAR * radius;
+                if n.dot(centre - x) < 0.0 {
+                    n = -n;
+                }
+                if !needs_no_clipping(x, n, &corners, DVec3::Z) {
+                    continue;
+                }
+                let exact = point_to_polygon(x, n, &corners, DVec3::Z);
+                let error = (point_to_far_polygon(x, n, &corners, DVec3::Z) / exact - 1.0).abs();
+                (worst, mean, count) = (worst.max(error), mean + error, count + 1);
+                // Twice as far, the error falls by about the fourth power of two.
+                let y = centre + (x - centre) * 2.0;
+                let exact = point_to_polygon(y, n, &corners, DVec3::Z);
+                let error = (point_to_far_polygon(y, n, &corners, DVec3::Z) / exact - 1.0).abs();
+                far_worst = far_worst.max(error);
+            }
+            mean /= count as f64;
+            assert!(
+                worst < 5e-3 && mean < 1e-3,
+                "{shape:?}: worst {worst:e}, mean {mean:e}"
+            );
+            assert!(
+                far_worst < worst / 6.0,
+                "{shape:?}: {far_worst:e} at twice {worst:e}"
+            );
         }
     }
 

@@ -90,8 +90,9 @@ fn kernels(h: &Hierarchy, r: NodeId, s: NodeId, points: &[DVec3], out: &mut [f64
     let (rn, sn) = (h.node(r), h.node(s));
     let (sc, sl) = sn.corners_f64();
     let (rnorm, snorm) = (rn.normal.as_dvec3(), sn.normal.as_dvec3());
+    let sphere = (sn.centre.as_dvec3(), sn.radius as f64);
     for (f, &p) in out.iter_mut().zip(points) {
-        *f = kernel::point_to_polygon(p, rnorm, &sc[..sl], snorm);
+        *f = kernel::point_to_patch(p, rnorm, &sc[..sl], snorm, sphere);
     }
     let corners = &out[1..points.len()];
     0.5 * (out[0] + corners.iter().sum::<f64>() / corners.len() as f64)
@@ -917,9 +918,10 @@ mod tests {
             .map(|p| p.0)
             .collect();
         // The kernel is additive over the source and the receiver's points are the same, so
-        // the children's factors add up to the whole's (perpendicular squares: 0.20004).
+        // the children's factors add up to the whole's (perpendicular squares: 0.20004),
+        // up to the quadrature of the parts far from a point (6e-6 here).
         let sum: f64 = parts.iter().sum();
-        assert!((sum - whole).abs() < 1e-9 * whole, "{sum} vs {whole}");
+        assert!((sum - whole).abs() < 1e-4 * whole, "{sum} vs {whole}");
         assert!((whole - 0.20004).abs() < 0.03, "{whole}");
         // The two children along the shared edge take most of it.
         let mut sorted = parts.clone();

@@ -245,7 +245,8 @@ impl Gather<'_> {
         let (corners, len) = s.corners_f64();
         let corners = &corners[..len];
         let normal = s.normal.as_dvec3();
-        let f = kernel::point_to_polygon(point.x, point.normal, corners, normal);
+        let sphere = (s.centre.as_dvec3(), s.radius as f64);
+        let f = kernel::point_to_patch(point.x, point.normal, corners, normal, sphere);
         if f <= 0.0 {
             return;
         }
