@@ -159,7 +159,7 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
         .map(|(x, y)| (y / x - 1.0).abs())
         .fold(0.0, f64::max);
     // Measured: the leaves' means agree within 16 % (lowest on the block faces, whose leaves
-    // along the floor come out dark); the gathered display scores 1.07 % on the probes
+    // along the floor come out dark); the gathered display scores 1.06 % on the probes
     // against the dense solver's 1.2 % (1.32 % before sources that bring a vertex much of
     // its light cast their rays again from it whatever their link found, 1.39 % before
     // shadow rays were weighted by their kernels, fixed in number before casting and cast
