@@ -1,5 +1,5 @@
 //! Grouping of polygons into surfaces: union of edge-connected polygons of one group and one
-//! material whose normals differ by less than [`CREASE_ANGLE_DEG`](super::CREASE_ANGLE_DEG).
+//! material whose normals differ by less than [`CREASE_ANGLE_DEG`].
 
 use super::clean::FastMap;
 use super::{Polygon, Surface, SurfaceId, CREASE_ANGLE_DEG};
