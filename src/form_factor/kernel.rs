@@ -10,7 +10,9 @@
 //!
 //! It is exact for any distance, finite even for polygons touching `x`, where the
 //! point-to-point kernel `cos cos / (pi r^2)` diverges. The polygon is first clipped to the
-//! hemisphere above `x` (the formula needs it), and only its front side emits.
+//! hemisphere above `x` (the formula needs it), and only its front side emits. Far from a
+//! polygon for its size, the same factor is `int_P cos cos / (pi r^2) dA`, integrated by a
+//! Gauss rule at a fraction of the cost ([`point_to_patch`] chooses).
 
 use glam::DVec3;
 use std::f64::consts::PI;
@@ -83,9 +85,9 @@ const ATAN: [f64; 10] = [
 ];
 
 /// `atan2(y, x)` for `y >= 0`, an angle in `[0, pi]`, to within a few units in the last
-/// place. Each edge of every kernel takes one, and libm's correctly rounded `atan2` cost
-/// twice as much: a multiple of `pi / 4` takes the angle to within `pi / 8` of it, where
-/// the series is short.
+/// place. Each edge of every kernel takes one, and libm's `atan2` cost about twice as
+/// much: a multiple of `pi / 4` takes the angle to within `pi / 8` of it, where the series
+/// is short.
 fn angle(y: f64, x: f64) -> f64 {
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
     let (base, w) = if y <= TAN_PI_8 * x.abs() {
@@ -143,10 +145,12 @@ const TRIANGLE_RULE: [(f64, f64); 2] = [
 
 /// The unoccluded factor from (`x`, `n`) to a convex planar polygon of 3 or 4 corners, by
 /// quadrature of the point kernel: the 2 x 2 Gauss rule over a quad's bilinear map, the
-/// six-point rule of degree 4 over a triangle. A few point kernels cost a fifth of
-/// [`point_to_polygon`]'s arctangents, and agree with it where the polygon is [`FAR`]
-/// and wholly above the horizon of `x` (nothing is clipped: the kernel is smooth on it).
+/// six-point rule of degree 4 over a triangle. The point kernels cost about half of
+/// [`point_to_polygon`]'s clipping and arctangents, and agree with it where the polygon is
+/// [`FAR`] and wholly above the horizon of `x` (nothing is clipped: the kernel is smooth on
+/// it).
 pub fn point_to_far_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> f64 {
+    debug_assert!(matches!(polygon.len(), 3 | 4));
     let value = |y: DVec3| {
         let d = y - x;
         let (a, b, q) = (n.dot(d), -polygon_normal.dot(d), d.length_squared());
