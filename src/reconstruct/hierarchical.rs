@@ -5,8 +5,9 @@
 //!                          sum over links P <- S of  F(x -> S) V(x, S) B_S),
 //! ```
 //!
-//! the links of every patch that contains `x` evaluated at `x` itself: the closed-form
-//! point-to-polygon kernel for patch sources, the point formula for cluster sources, and
+//! the links of every patch that contains `x` evaluated at `x` itself: the point-to-polygon
+//! kernel for patch sources (closed form, or a Gauss rule where the source is far), the
+//! point formula for cluster sources, and
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
 //! visible cast their shadow rays again from `x`, and so does every patch source that would
 //! bring a tenth of the leaf's irradiance unoccluded, whatever its link found, with five
