@@ -17,8 +17,10 @@
 //!
 //! - patch to patch: `rho_R B_S A_R dF_R` (the kernel's spread over the receiver),
 //!   `rho_R dB_S A_S dF_S` (the source's own variation seen through the reverse kernel) and,
-//!   where shadow rays find the pair partly visible, `rho_R B_S A_R F_RS`, so that shadow
-//!   boundaries get small patches and open regions stay coarse. A link casts 4 rays, 8
+//!   where shadow rays find the pair partly visible, `rho_R B_S A_R F_RS` (ten times that
+//!   where the edge of a solid's footprint crosses the receiver, since along a contact the
+//!   shadow falls from full to none within it), so that shadow boundaries get small patches
+//!   and open regions stay coarse. A link casts 4 rays, 8
 //!   where a tenth of that last term is too large and 20 where all of it is, the number
 //!   fixed before any is cast, so that the estimate stays unbiased;
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
@@ -83,6 +85,14 @@ pub(crate) const MORE_RAYS: usize = 2;
 /// Shadow rays, in multiples of the usual, for each child of a split source that a link is
 /// gathered from.
 const CHILD_RAYS: usize = 1;
+
+/// How many times more a partly visible link weighs in the oracle when its receiver is
+/// crossed by the edge of a solid's footprint. Along a contact the blocker is at zero
+/// distance, so visibility falls from full to none within the receiver, faster than its
+/// average and linear slope follow; these receivers are few, so a tighter judgement costs
+/// little (Cornell box, six seeds: probe error 1.06 % to 0.99 %, 8 % more links; 3 gains a
+/// third of that, 30 or more no more).
+const CONTACT: f64 = 10.0;
 
 /// Deepest quadtree level below an input polygon.
 const MAX_DEPTH: u8 = 20;
@@ -347,6 +357,17 @@ impl<'a> Solver<'a> {
         power / area / level * (area / self.total_area).sqrt() > self.settings.link_tolerance
     }
 
+    /// How much more a partly visible link into `r` weighs: [`CONTACT`] where a footprint's
+    /// edge crosses the receiver, 1 elsewhere.
+    fn contact(&self, r: NodeId) -> f64 {
+        let u = self.uncovered[r as usize];
+        if u > 0.0 && u < 1.0 {
+            CONTACT
+        } else {
+            1.0
+        }
+    }
+
     /// The fraction of patch `id` that no footprint covers (1 for clusters).
     fn uncovered_part(&self, id: NodeId) -> f32 {
         let n = self.h.node(id);
@@ -572,7 +593,8 @@ impl<'a> Solver<'a> {
                 visibility = self.estimate_visibility(r, s, self.ray_scale(transfer, r));
                 changed = true;
             }
-            if visibility > 0.0 && visibility < 1.0 && self.too_large(transfer, r) {
+            if visibility > 0.0 && visibility < 1.0 && self.too_large(self.contact(r) * transfer, r)
+            {
                 let receiver_first = area_r >= area_s;
                 if self.split_either(r, s, receiver_first, stack) {
                     return true;
