@@ -135,6 +135,58 @@ fn a_flat_cluster_of_emitters_lights_a_far_patch_by_its_cosine() {
 }
 
 #[test]
+fn no_link_joins_two_parts_of_a_convex_sphere() {
+    // A sphere of 2,000 triangles under a square light, nothing else: no part of a convex
+    // surface sees another, so no link may carry light between two of the sphere's nodes.
+    // The cluster model's factor knows only its ends' six-axis projected areas; the shadow
+    // rays' finding that no pair of points faces is what tells it that two sides of the
+    // sphere see nothing of each other.
+    let mut b = SceneBuilder::new("sphere");
+    let light = b.material(Material {
+        name: "light".into(),
+        reflectance: [0.0; 3],
+        emission: [10.0; 3],
+    });
+    let grey = b.material(Material {
+        name: "grey".into(),
+        reflectance: [0.5; 3],
+        emission: [0.0; 3],
+    });
+    let square = [(-0.5, -0.5), (-0.5, 0.5), (0.5, 0.5), (0.5, -0.5)];
+    b.face(
+        "light",
+        square.iter().map(|&(x, z)| Vec3::new(x, 2.0, z)).collect(),
+        light,
+    );
+    generate::add_sphere(&mut b, Vec3::ZERO, 0.5, 2000, grey);
+    let scene = b.build().unwrap();
+    let out = run(&scene, &hierarchical(1));
+    let solution = out.hierarchy.as_ref().unwrap();
+    let h = &solution.hierarchy;
+    // Whether a node lies wholly on the sphere.
+    let on_sphere = |id: u32| {
+        let n = h.node(id);
+        if n.is_patch() {
+            n.material == grey
+        } else {
+            let roots = h.clusters[n.children as usize].roots.clone();
+            roots
+                .map(|k| h.order[k as usize])
+                .all(|r| h.node(r).material == grey)
+        }
+    };
+    let inside = (solution.links.iter())
+        .filter(|l| l.coupling() > 0.0 && on_sphere(l.receiver) && on_sphere(l.source))
+        .count();
+    let links = solution.links.len();
+    assert!(links > 100, "{links} links");
+    assert_eq!(
+        inside, 0,
+        "{inside} of {links} links join two parts of the sphere"
+    );
+}
+
+#[test]
 fn agrees_with_the_dense_solver_on_the_cornell_box() {
     let scene = cornell_box();
     let probes = evaluate::load_probes(&data("cornell_box/probes.json")).unwrap();

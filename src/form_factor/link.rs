@@ -435,7 +435,11 @@ pub struct ShadowRays<'a> {
 
 /// Fraction of `rays` shadow rays between random points of `r` and `s` that arrive, and
 /// the rays cast: only pairs of points in front of both ends count, and a patch
-/// receiver's rays start on its open part (`shadow.open`).
+/// receiver's rays start on its open part (`shadow.open`). Where no pair faces, two
+/// patches are a sliver the kernel barely sees, left open (1); a cluster end's factor
+/// knows only its six-axis projected areas, not which of its patches face the other end,
+/// so there the rays' finding that none do (two sides of a sphere, the floor and a
+/// sphere's cap) hides the pair (0).
 pub fn visibility(
     h: &Hierarchy,
     r: NodeId,
@@ -448,7 +452,9 @@ pub fn visibility(
     cast(h, r, s, rays, rng, shadow, |x, y, seen| {
         shot.add(x, y, !seen)
     });
-    // No pair in front of both ends: a sliver the kernel barely sees, left open.
+    if shot.cast == 0 && !(h.node(r).is_patch() && h.node(s).is_patch()) {
+        return (0.0, 0);
+    }
     (shot.fraction() as f32, shot.cast)
 }
 

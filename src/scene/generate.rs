@@ -199,8 +199,15 @@ fn add_box(b: &mut SceneBuilder, group: &str, lo: Vec3, hi: Vec3, material: u32)
     }
 }
 
-/// A UV sphere of about `triangles` triangles, counter-clockwise seen from outside.
-fn add_sphere(b: &mut SceneBuilder, centre: Vec3, radius: f32, triangles: usize, material: u32) {
+/// A UV sphere of about `triangles` triangles, counter-clockwise seen from outside, in the
+/// group `objects`.
+pub fn add_sphere(
+    b: &mut SceneBuilder,
+    centre: Vec3,
+    radius: f32,
+    triangles: usize,
+    material: u32,
+) {
     // 2 * segments * (rings - 1) triangles with segments = 2 * rings.
     let rings = (((triangles as f64) / 4.0).sqrt().round() as usize).max(3);
     let segments = 2 * rings;
