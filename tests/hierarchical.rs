@@ -152,7 +152,7 @@ fn no_link_joins_two_parts_of_a_convex_sphere() {
         reflectance: [0.5; 3],
         emission: [0.0; 3],
     });
-    let square = [(-0.5, -0.5), (-0.5, 0.5), (0.5, 0.5), (0.5, -0.5)];
+    let square = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)];
     b.face(
         "light",
         square.iter().map(|&(x, z)| Vec3::new(x, 2.0, z)).collect(),
@@ -183,6 +183,21 @@ fn no_link_joins_two_parts_of_a_convex_sphere() {
     assert_eq!(
         inside, 0,
         "{inside} of {links} links join two parts of the sphere"
+    );
+    // Exact: below 0.3 of the radius under the centre the sphere sees nothing of the
+    // light (its tangent planes leave the whole square behind), so it is black there.
+    // With those links its brightest vertex there read 2.2 % of the top's brightest.
+    let (mut dark, mut top) = (0.0f32, 0.0f32);
+    for (p, b) in out.lit.positions.iter().zip(&out.lit.radiosity) {
+        if p.y < -0.15 {
+            dark = dark.max(b[0]);
+        } else if p.y > 0.45 && p.y < 1.0 {
+            top = top.max(b[0]);
+        }
+    }
+    assert!(
+        top > 0.0 && dark <= 1e-9 * top,
+        "{dark} below, {top} on top"
     );
 }
 
