@@ -25,7 +25,9 @@
 //!   fixed before any is cast, so that the estimate stays unbiased;
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
 //!   bounding spheres. The link's factor, the ends taken as points, is corrected by the same
-//!   model over the larger end's parts two levels down.
+//!   model over the larger end's parts two levels down. It knows nothing of which way the
+//!   ends' patches face, so a link whose shadow rays drew no pair of points facing each
+//!   other (two sides of a sphere) is dropped.
 //!
 //! Where a solid stands on a polygon, the part of each patch under its footprint is left out:
 //! it counts in no area, and a receiver's shadow rays start on its open part only (from
