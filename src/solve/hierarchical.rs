@@ -636,10 +636,6 @@ impl<'a> Solver<'a> {
         if self.too_large(bound, r) && self.split_either(r, s, larger_first, stack) {
             return true;
         }
-        let factor = match old {
-            Some(l) => l.factor,
-            None => link::refined_cluster_factor(&self.h, r, s, &g) as f32,
-        };
         let mut visibility = old.map_or(UNKNOWN, |l| l.visibility);
         let mut changed = old.is_none();
         if visibility.is_nan() && intensity > 0.0 {
@@ -649,6 +645,12 @@ impl<'a> Solver<'a> {
         if visibility == 0.0 {
             return true;
         }
+        // The factor (its parts' model) only for links kept: most that are dropped are
+        // pairs whose rays found no facing points.
+        let factor = match old {
+            Some(l) => l.factor,
+            None => link::refined_cluster_factor(&self.h, r, s, &g) as f32,
+        };
         out.push(Link {
             receiver: r,
             source: s,
