@@ -59,13 +59,10 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
     assert!(e.relative_imbalance[0].abs() < 1e-6, "{e:?}");
 }
 
-#[test]
-fn a_flat_cluster_of_emitters_lights_a_far_patch_by_its_cosine() {
-    // A 1 m square light of 4 x 4 tiles 5 m above a 0.1 m floor patch: at a loose
-    // tolerance the patch takes all of it through one link from the tiles' cluster, whose
-    // lobe is a single clamped cosine (the order-two expansion is 6 % high toward its
-    // normal, which points straight at the patch).
-    let mut b = SceneBuilder::new("panel");
+/// A scene builder with two materials: a black light (emission 10) and a grey of
+/// reflectance 0.5.
+fn light_and_grey(name: &str) -> (SceneBuilder, u32, u32) {
+    let mut b = SceneBuilder::new(name);
     let light = b.material(Material {
         name: "light".into(),
         reflectance: [0.0; 3],
@@ -76,6 +73,16 @@ fn a_flat_cluster_of_emitters_lights_a_far_patch_by_its_cosine() {
         reflectance: [0.5; 3],
         emission: [0.0; 3],
     });
+    (b, light, grey)
+}
+
+#[test]
+fn a_flat_cluster_of_emitters_lights_a_far_patch_by_its_cosine() {
+    // A 1 m square light of 4 x 4 tiles 5 m above a 0.1 m floor patch: at a loose
+    // tolerance the patch takes all of it through one link from the tiles' cluster, whose
+    // lobe is a single clamped cosine (the order-two expansion is 6 % high toward its
+    // normal, which points straight at the patch).
+    let (mut b, light, grey) = light_and_grey("panel");
     for i in 0..4 {
         for j in 0..4 {
             let (x, y) = (-0.5 + 0.25 * i as f32, -0.5 + 0.25 * j as f32);
@@ -141,17 +148,7 @@ fn no_link_joins_two_parts_of_a_convex_sphere() {
     // The cluster model's factor knows only its ends' six-axis projected areas; the shadow
     // rays' finding that no pair of points faces is what tells it that two sides of the
     // sphere see nothing of each other.
-    let mut b = SceneBuilder::new("sphere");
-    let light = b.material(Material {
-        name: "light".into(),
-        reflectance: [0.0; 3],
-        emission: [10.0; 3],
-    });
-    let grey = b.material(Material {
-        name: "grey".into(),
-        reflectance: [0.5; 3],
-        emission: [0.0; 3],
-    });
+    let (mut b, light, grey) = light_and_grey("sphere");
     let square = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)];
     b.face(
         "light",
