@@ -533,6 +533,15 @@ fn cast(
     } else {
         CLUSTER_DRAWS
     };
+    // A point whose tangent plane leaves the other end's bounding sphere wholly behind it
+    // faces none of that end: its pair fails whatever the other point, which is then not
+    // drawn (most draws between pieces of one sphere end so).
+    let sphere = |id: NodeId| {
+        let n = h.node(id);
+        (n.centre.as_dvec3(), n.radius as f64)
+    };
+    let (sphere_r, sphere_s) = (sphere(r), sphere(s));
+    let faces = |(x, n): (DVec3, DVec3), (c, radius): (DVec3, f64)| n.dot(c - x) + radius > 0.0;
     for q in 0..rays {
         if ends[0].get(q).is_some_and(|x| x.x.is_nan()) {
             continue;
@@ -545,8 +554,21 @@ fn cast(
                 sample_point(h, id, rng)
             }
         };
+        // A patch end's point is the same for every draw of this ray.
+        let hopeless = [(0, r, sphere_s), (1, s, sphere_r)]
+            .into_iter()
+            .any(|(k, id, other)| {
+                let n = h.node(id);
+                n.is_patch() && !faces((ends[k][q], n.normal.as_dvec3()), other)
+            });
+        if hopeless {
+            continue;
+        }
         for _ in 0..draws {
             let (x, nx) = end(0, r, rng);
+            if !faces((x, nx), sphere_s) {
+                continue;
+            }
             let (y, ny) = end(1, s, rng);
             let d = y - x;
             let (fx, fy) = (d.dot(nx), -d.dot(ny));
