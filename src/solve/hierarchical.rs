@@ -20,9 +20,9 @@
 //!   where shadow rays find the pair partly visible, `rho_R B_S A_R F_RS` (ten times that
 //!   where the edge of a solid's footprint crosses the receiver, since along a contact the
 //!   shadow falls from full to none within it), so that shadow boundaries get small patches
-//!   and open regions stay coarse. A link casts 4 rays, 8
-//!   where a tenth of that last term is too large and 20 where all of it is, the number
-//!   fixed before any is cast, so that the estimate stays unbiased;
+//!   and open regions stay coarse. A link casts 4 rays, 8 where a tenth of that last term
+//!   is too large and 20 where all of it is, the number fixed before any is cast, so that
+//!   the estimate stays unbiased;
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
 //!   bounding spheres. The link's factor, the ends taken as points, is corrected by the same
 //!   model over the larger end's parts two levels down. It knows nothing of which way the
