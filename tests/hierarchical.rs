@@ -225,8 +225,9 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
     // Measured: the leaves' means agree within 16 % (lowest on the block faces, whose leaves
     // along the floor come out dark); the gathered display scores 1.01 % on the probes
     // against the dense solver's 1.2 % (1.06 % before partly visible links into receivers
-    // crossed by a footprint's edge were judged more tightly, 1.32 % before sources that bring a vertex much of
-    // its light cast their rays again from it whatever their link found, 1.39 % before
+    // crossed by a footprint's edge were judged more tightly, 1.32 % before sources that
+    // bring a vertex much of its light cast their rays again from it whatever their link
+    // found, 1.39 % before
     // shadow rays were weighted by their kernels, fixed in number before casting and cast
     // for each child of a split source). Without the sources' first moments 2.34 % (ceiling
     // 2.2 % low), without the blocks' footprints left out of the floor's leaves 3.0 %, and
