@@ -228,9 +228,10 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
     // crossed by a footprint's edge were judged more tightly, 1.32 % before sources that
     // bring a vertex much of its light cast their rays again from it whatever their link
     // found, 1.39 % before shadow rays were weighted by their kernels, fixed in number
-    // before casting and cast for each child of a split source). Without the sources' first moments 2.34 % (ceiling
-    // 2.2 % low), without the blocks' footprints left out of the floor's leaves 3.0 %, and
-    // with links gathering from split sources' averages rather than their children 4.0 %.
+    // before casting and cast for each child of a split source). Without the sources'
+    // first moments 2.34 % (ceiling 2.2 % low), without the blocks' footprints left out of
+    // the floor's leaves 3.0 %, and with links gathering from split sources' averages
+    // rather than their children 4.0 %.
     assert!(worst < 0.2, "surface means differ by {worst}");
     let score = evaluate::score(&hier.lit, &probes, Matching::default());
     assert!(score.overall.rel_rms < 0.013, "{}", score.overall.rel_rms);
