@@ -25,6 +25,7 @@
 use super::kernel;
 use super::sample::{self, Rng};
 use crate::mesh::hierarchy::{axis_weights, Hierarchy, NodeId};
+use crate::visibility::shaft::Shaft;
 use crate::visibility::Visibility;
 use glam::{DVec3, Vec3};
 use std::f64::consts::PI;
@@ -456,6 +457,33 @@ pub fn visibility(
         return (0.0, 0);
     }
     (shot.fraction() as f32, shot.cast)
+}
+
+/// Whether nothing meets the convex hull of patches `r` and `s`, each lifted by `offset`
+/// along its normal as the shadow rays' ends are, so that every ray between them would
+/// arrive ([`Visibility::clear`]); false where either end is a cluster.
+pub fn clear_between(
+    h: &Hierarchy,
+    r: NodeId,
+    s: NodeId,
+    caster: &Visibility,
+    offset: f64,
+) -> bool {
+    let (rn, sn) = (h.node(r), h.node(s));
+    if !(rn.is_patch() && sn.is_patch()) {
+        return false;
+    }
+    let mut points = [DVec3::ZERO; 8];
+    let mut len = 0;
+    for n in [rn, sn] {
+        let (corners, count) = n.corners_f64();
+        let lift = n.normal.as_dvec3() * offset;
+        for c in &corners[..count] {
+            points[len] = *c + lift;
+            len += 1;
+        }
+    }
+    caster.clear(&Shaft::hull(&points[..len]))
 }
 
 /// How the visibility of `s` varies across patch receiver `r`: the in-plane gradient of

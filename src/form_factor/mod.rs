@@ -26,6 +26,7 @@ pub mod sample;
 
 use crate::mesh::Mesh;
 use crate::progress::{Progress, Stage};
+use crate::visibility::shaft::{Shaft, MAX_POINTS};
 use crate::visibility::Visibility;
 use blockers::Blockers;
 use glam::DVec3;
@@ -437,6 +438,27 @@ pub fn shoot(
         shot.add((x, normal), (*t, source_normal), blocked);
     }
     shot
+}
+
+/// Whether nothing meets the pyramid from the point `from = (x, normal)` to the polygon
+/// `to = (corners, normal)`, ends lifted by `offset` as [`shoot`] lifts them, so that all
+/// of its rays would arrive ([`Visibility::clear`]). The test costs about as much as four
+/// rays: it pays where most such pyramids are clear.
+pub fn clear_toward(
+    visibility: &Visibility,
+    offset: f64,
+    (x, normal): (DVec3, DVec3),
+    (corners, source_normal): (&[DVec3], DVec3),
+) -> bool {
+    if corners.len() >= MAX_POINTS {
+        return false;
+    }
+    let mut lifted = [DVec3::ZERO; MAX_POINTS];
+    for (end, c) in lifted.iter_mut().zip(corners) {
+        *end = *c + source_normal * offset;
+    }
+    let shaft = Shaft::pyramid(x + normal * offset, &lifted[..corners.len()]);
+    visibility.clear(&shaft)
 }
 
 /// A receiver point is buried (under an object standing on its surface, inside a solid) when

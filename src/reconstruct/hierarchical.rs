@@ -22,7 +22,7 @@
 
 use crate::form_factor::link::{self, Link};
 use crate::form_factor::sample::Rng;
-use crate::form_factor::{kernel, shoot};
+use crate::form_factor::{clear_toward, kernel, shoot};
 use crate::mesh::hierarchy::{axis_weights, NodeId, NO_NODE};
 use crate::solve::hierarchical::{max3, HierarchicalSolution, MANY_RAYS, MORE_RAYS};
 use crate::visibility::Visibility;
@@ -258,7 +258,13 @@ impl Gather<'_> {
         // found (its rays start anywhere on its receiver, and a few of them may all miss a
         // shadow's edge that the point lies in).
         let share = f * max3(b) / self.reference.max(1e-300);
-        let v = if (share > MUCH || (v > 0.0 && v < 1.0)) && self.shadow_rays > 0 {
+        let from = (point.x, point.normal);
+        let v = if share > MUCH
+            && clear_toward(self.visibility, self.offset, from, (corners, normal))
+        {
+            // Most sources that bring much are in full view: their rays would all arrive.
+            1.0
+        } else if (share > MUCH || (v > 0.0 && v < 1.0)) && self.shadow_rays > 0 {
             let rays = if share > MUCH {
                 MANY_RAYS
             } else if share > SOME {

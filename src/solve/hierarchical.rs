@@ -495,6 +495,11 @@ impl<'a> Solver<'a> {
     /// would arrive nowhere, and where most of it is covered, all of a few rays would start
     /// there and find a link that the open part sees wholly hidden.
     fn estimate_visibility(&mut self, r: NodeId, s: NodeId, scale: usize) -> f32 {
+        // Links that carry much are mostly in full view: where nothing meets the hull of
+        // their ends, all their rays would arrive.
+        if scale >= MANY_RAYS && link::clear_between(&self.h, r, s, self.visibility, self.offset) {
+            return 1.0;
+        }
         let mut rng = Rng::for_pair(self.settings.seed ^ scale as u64, r as u64, s as u64);
         let rays = scale * self.settings.shadow_rays.max(1);
         let (v, cast) = self.with_shadow_rays(r, |h, shadow| {

@@ -22,6 +22,7 @@
 //!   Trumbore computes each triangle's barycentrics from its own edge vectors, and those
 //!   roundings need not agree). Both sides count as hits.
 
+use super::shaft::{Shaft, MAX_PLANES};
 use glam::{Vec3, Vec3A, Vec4};
 
 /// Bins per axis in the SAH build.
@@ -79,23 +80,23 @@ impl Node {
 
 /// A node of the binary tree the build makes first.
 #[derive(Clone, Copy, Debug)]
-struct BinaryNode {
-    bounds: Aabb,
+pub(super) struct BinaryNode {
+    pub(super) bounds: Aabb,
     /// Interior: index of the left child (the right one follows). Leaf: first triangle.
-    first: u32,
+    pub(super) first: u32,
     /// Number of triangles; 0 marks an interior node.
-    count: u32,
+    pub(super) count: u32,
 }
 
 /// An axis-aligned box; SIMD vectors, because the build spends its time growing these.
 #[derive(Clone, Copy, Debug)]
-struct Aabb {
-    min: Vec3A,
-    max: Vec3A,
+pub(super) struct Aabb {
+    pub(super) min: Vec3A,
+    pub(super) max: Vec3A,
 }
 
 impl Aabb {
-    const EMPTY: Aabb = Aabb {
+    pub(super) const EMPTY: Aabb = Aabb {
         min: Vec3A::splat(f32::INFINITY),
         max: Vec3A::splat(f32::NEG_INFINITY),
     };
@@ -160,16 +161,7 @@ impl Bvh {
                 triangles: Vec::new(),
             };
         }
-        let boxes: Vec<Aabb> = triangles
-            .iter()
-            .map(|triangle| {
-                let mut bounds = Aabb::EMPTY;
-                triangle
-                    .iter()
-                    .for_each(|&vertex| bounds.grow_point(vertex.into()));
-                bounds
-            })
-            .collect();
+        let boxes = triangle_boxes(triangles);
         let (binary, order) = build_binary(&boxes);
         // Pad every box by a margin that covers the triangle test's rounding.
         let largest = boxes.iter().fold(0.0f32, |largest, bounds| {
@@ -204,6 +196,40 @@ impl Bvh {
         }
     }
 
+    /// Whether some triangle may meet the interior of `shaft` (a flat one is met always):
+    /// children whose boxes a face plane leaves outside are skipped, four at a time.
+    pub(super) fn meets(&self, shaft: &Shaft) -> bool {
+        if !shaft.is_solid() {
+            return true;
+        }
+        if self.nodes.is_empty() {
+            return false;
+        }
+        let lanes = ShaftLanes::new(shaft);
+        let mut stack = [0u32; STACK_SIZE];
+        let mut pending = 1; // the root, stack[0]
+        while pending > 0 {
+            pending -= 1;
+            let node = &self.nodes[stack[pending] as usize];
+            let mut hits = lanes.may_meet(node);
+            while hits != 0 {
+                let slot = hits.trailing_zeros() as usize;
+                hits &= hits - 1;
+                let (child, count) = (node.child[slot] as usize, node.count[slot] as usize);
+                if count == 0 {
+                    stack[pending] = child as u32;
+                    pending += 1;
+                } else if self.triangles[child..child + count]
+                    .iter()
+                    .any(|triangle| shaft.may_meet_triangle(triangle))
+                {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     fn traverse<const KZ: usize>(&self, origin: Vec3, direction: Vec3) -> bool {
         let ray = RaySpace::new::<KZ>(origin, direction);
         let slabs = Slabs::new(origin, direction);
@@ -232,9 +258,23 @@ impl Bvh {
     }
 }
 
+/// The bounding box of each triangle.
+pub(super) fn triangle_boxes(triangles: &[[Vec3; 3]]) -> Vec<Aabb> {
+    triangles
+        .iter()
+        .map(|triangle| {
+            let mut bounds = Aabb::EMPTY;
+            triangle
+                .iter()
+                .for_each(|&vertex| bounds.grow_point(vertex.into()));
+            bounds
+        })
+        .collect()
+}
+
 /// Builds the binary SAH tree over triangle boxes; returns its nodes (root first, siblings
 /// adjacent) and the triangle order its leaves refer to.
-fn build_binary(boxes: &[Aabb]) -> (Vec<BinaryNode>, Vec<u32>) {
+pub(super) fn build_binary(boxes: &[Aabb]) -> (Vec<BinaryNode>, Vec<u32>) {
     // The build permutes these in place, so each node's triangles are one contiguous run
     // that binning streams through.
     let mut references: Vec<Reference> = boxes
@@ -365,6 +405,54 @@ fn collapse(binary: &[BinaryNode], pad: f32) -> Vec<Node> {
         }
     }
     nodes
+}
+
+/// Per-shaft constants of the 4-wide box test.
+struct ShaftLanes {
+    lo: [Vec4; 3],
+    hi: [Vec4; 3],
+    /// Per face: for each axis the side of a box nearest along the outward normal (0, the
+    /// lower corner, where the normal's component is positive), the normal and the offset.
+    planes: [([usize; 3], [Vec4; 3], Vec4); MAX_PLANES],
+    planes_len: usize,
+}
+
+impl ShaftLanes {
+    fn new(shaft: &Shaft) -> ShaftLanes {
+        let mut lanes = ShaftLanes {
+            lo: shaft.lo.to_array().map(Vec4::splat),
+            hi: shaft.hi.to_array().map(Vec4::splat),
+            planes: [([0; 3], [Vec4::ZERO; 3], Vec4::ZERO); MAX_PLANES],
+            planes_len: shaft.planes().len(),
+        };
+        for (slot, &(n, d)) in lanes.planes.iter_mut().zip(shaft.planes()) {
+            let n = n.to_array();
+            *slot = (
+                n.map(|c| usize::from(c <= 0.0)),
+                n.map(Vec4::splat),
+                Vec4::splat(d),
+            );
+        }
+        lanes
+    }
+
+    /// Bit `i` set when the box of `node`'s slot `i` overlaps the shaft's box and no face
+    /// plane leaves it wholly outside.
+    #[inline(always)]
+    fn may_meet(&self, node: &Node) -> u32 {
+        let mut alive = Vec4::splat(1.0).cmpgt(Vec4::ZERO);
+        for axis in 0..3 {
+            alive &= node.bounds[0][axis].cmple(self.hi[axis]);
+            alive &= node.bounds[1][axis].cmpge(self.lo[axis]);
+        }
+        for (near, n, d) in &self.planes[..self.planes_len] {
+            let nearest = n[0] * node.bounds[near[0]][0]
+                + n[1] * node.bounds[near[1]][1]
+                + n[2] * node.bounds[near[2]][2];
+            alive &= nearest.cmplt(*d);
+        }
+        alive.bitmask()
+    }
 }
 
 /// Per-ray constants of the 4-wide slab test.

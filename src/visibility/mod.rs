@@ -46,6 +46,14 @@
 //! [`Backend::Auto`] picks Embree when it is compiled in. [`Visibility::name`] says which one
 //! ran, for reports.
 //!
+//! # Shafts
+//!
+//! [`Visibility::clear`] answers a second question: does any triangle meet the interior of
+//! a convex [`shaft::Shaft`], the hull of a shadow ray's possible ends? Where none does,
+//! every such ray would arrive, and none need be cast. The pure-Rust tree answers it
+//! whatever the backend (with Embree it is built beside Embree's, for about the same time
+//! and memory again as the triangles themselves).
+//!
 //! # Counting rays
 //!
 //! The stage keeps no counters of its own (a shared atomic in the hot path would serialise the
@@ -55,6 +63,7 @@
 mod bvh;
 #[cfg(feature = "embree")]
 mod embree;
+pub mod shaft;
 
 use std::fmt;
 use std::str::FromStr;
@@ -182,6 +191,9 @@ pub struct Visibility {
     /// The implementation; an enum rather than a trait object so the query dispatch is one
     /// predictable branch and both variants are visible here.
     inner: Inner,
+    /// The pure-Rust tree: it answers the shaft queries whatever the backend, and the rays
+    /// where the backend is [`Backend::Bvh`].
+    tree: bvh::Bvh,
     triangle_count: usize,
     build_time: Duration,
 }
@@ -189,7 +201,7 @@ pub struct Visibility {
 enum Inner {
     #[cfg(feature = "embree")]
     Embree(embree::EmbreeScene),
-    Bvh(bvh::Bvh),
+    Bvh,
 }
 
 impl Visibility {
@@ -205,11 +217,13 @@ impl Visibility {
         let inner = match backend {
             #[cfg(feature = "embree")]
             Backend::Embree => Inner::Embree(embree::EmbreeScene::new(triangles)?),
-            _ => Inner::Bvh(bvh::Bvh::new(triangles)),
+            _ => Inner::Bvh,
         };
+        let tree = bvh::Bvh::new(triangles);
         let build_time = start.elapsed();
         let visibility = Visibility {
             inner,
+            tree,
             triangle_count: triangles.len(),
             build_time,
         };
@@ -227,7 +241,7 @@ impl Visibility {
         match self.inner {
             #[cfg(feature = "embree")]
             Inner::Embree(_) => Backend::Embree,
-            Inner::Bvh(_) => Backend::Bvh,
+            Inner::Bvh => Backend::Bvh,
         }
     }
 
@@ -236,7 +250,7 @@ impl Visibility {
         match self.inner {
             #[cfg(feature = "embree")]
             Inner::Embree(_) => "embree 3",
-            Inner::Bvh(_) => "bvh (pure Rust)",
+            Inner::Bvh => "bvh (pure Rust)",
         }
     }
 
@@ -265,8 +279,14 @@ impl Visibility {
         match &self.inner {
             #[cfg(feature = "embree")]
             Inner::Embree(scene) => scene.occluded(from, direction),
-            Inner::Bvh(bvh) => bvh.occluded(from, direction),
+            Inner::Bvh => self.tree.occluded(from, direction),
         }
+    }
+
+    /// Whether no triangle meets the interior of `shaft`, so that no segment inside it is
+    /// occluded (see [`shaft`]). Conservative: `false` says only that rays must decide.
+    pub fn clear(&self, shaft: &shaft::Shaft) -> bool {
+        !self.tree.meets(shaft)
     }
 
     /// [`Visibility::occluded`] for each segment `(from, to)`: `out[i]` answers `segments[i]`.
