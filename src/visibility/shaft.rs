@@ -78,13 +78,18 @@ impl Shaft {
                     if length <= flat * size {
                         continue;
                     }
-                    let normal = normal / length;
+                    // Heights along the unnormalised normal, `length` times the true ones.
                     let (mut below, mut above) = (false, false);
+                    let tolerance = flat * length;
                     for p in points {
                         let h = normal.dot(*p - a);
-                        below |= h < -flat;
-                        above |= h > flat;
+                        below |= h < -tolerance;
+                        above |= h > tolerance;
+                        if below && above {
+                            break;
+                        }
                     }
+                    let normal = normal / length;
                     let outward = match (below, above) {
                         (true, true) => continue,
                         (true, false) => normal,
