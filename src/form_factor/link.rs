@@ -473,17 +473,14 @@ pub fn clear_between(
     if !(rn.is_patch() && sn.is_patch()) {
         return false;
     }
-    let mut points = [DVec3::ZERO; 8];
-    let mut len = 0;
-    for n in [rn, sn] {
-        let (corners, count) = n.corners_f64();
+    let lifted = |n: &crate::mesh::hierarchy::Node| {
+        let (mut corners, count) = n.corners_f64();
         let lift = n.normal.as_dvec3() * offset;
-        for c in &corners[..count] {
-            points[len] = *c + lift;
-            len += 1;
-        }
-    }
-    caster.clear(&Shaft::hull(&points[..len]))
+        corners[..count].iter_mut().for_each(|c| *c += lift);
+        (corners, count)
+    };
+    let ((a, la), (b, lb)) = (lifted(rn), lifted(sn));
+    caster.clear(&Shaft::between(&a[..la], &b[..lb]))
 }
 
 /// How the visibility of `s` varies across patch receiver `r`: the in-plane gradient of

@@ -56,6 +56,58 @@ pub struct Shaft {
     solid: bool,
 }
 
+/// Face planes found so far while a hull is built.
+struct Faces {
+    planes: [(DVec3, f64); MAX_PLANES],
+    count: usize,
+}
+
+impl Default for Faces {
+    fn default() -> Self {
+        Faces {
+            planes: [(DVec3::ZERO, 0.0); MAX_PLANES],
+            count: 0,
+        }
+    }
+}
+
+impl Faces {
+    /// Keeps the plane of (unnormalised) `normal` through `at` if every point lies on one
+    /// side of it, within [`FLAT`] of the points' `size`, oriented outward and moved out by
+    /// that margin; false if every point lies on it (the points are flat).
+    fn try_plane(&mut self, normal: DVec3, at: DVec3, points: &[DVec3], size: f64) -> bool {
+        let flat = FLAT * size;
+        let length = normal.length();
+        if length <= flat * size {
+            return true;
+        }
+        // Heights along the unnormalised normal, `length` times the true ones.
+        let tolerance = flat * length;
+        let (mut below, mut above) = (false, false);
+        for p in points {
+            let h = normal.dot(*p - at);
+            below |= h < -tolerance;
+            above |= h > tolerance;
+            if below && above {
+                return true;
+            }
+        }
+        let outward = match (below, above) {
+            (true, false) => normal / length,
+            (false, true) => -normal / length,
+            _ => return false,
+        };
+        let d = outward.dot(at) + flat;
+        let known = (self.planes[..self.count].iter())
+            .any(|&(m, e)| m.dot(outward) > 1.0 - 1e-12 && (e - d).abs() <= flat);
+        if !known && self.count < MAX_PLANES {
+            self.planes[self.count] = (outward, d);
+            self.count += 1;
+        }
+        true
+    }
+}
+
 impl Shaft {
     /// The convex hull of `points`. Its faces are the planes through three of the points
     /// with every point on one side. More than [`MAX_POINTS`] points make a shaft that is
@@ -65,51 +117,59 @@ impl Shaft {
         let points = &points[..points.len().min(MAX_POINTS)];
         let mut shaft = Shaft::empty(points.iter().copied());
         let size = (shaft.hi - shaft.lo).max_element() as f64;
-        let flat = FLAT * size;
         let n = points.len();
-        let mut faces = [(DVec3::ZERO, 0.0); MAX_PLANES];
-        let mut count = 0;
+        let mut faces = Faces::default();
         for i in 0..n {
             for j in i + 1..n {
                 for k in j + 1..n {
                     let (a, b, c) = (points[i], points[j], points[k]);
-                    let normal = (b - a).cross(c - a);
-                    let length = normal.length();
-                    if length <= flat * size {
-                        continue;
-                    }
-                    // Heights along the unnormalised normal, `length` times the true ones.
-                    let (mut below, mut above) = (false, false);
-                    let tolerance = flat * length;
-                    for p in points {
-                        let h = normal.dot(*p - a);
-                        below |= h < -tolerance;
-                        above |= h > tolerance;
-                        if below && above {
-                            break;
-                        }
-                    }
-                    let normal = normal / length;
-                    let outward = match (below, above) {
-                        (true, true) => continue,
-                        (true, false) => normal,
-                        (false, true) => -normal,
-                        // Every point on this plane: the hull is flat.
-                        (false, false) => return shaft,
-                    };
-                    // Moved out by the flatness margin, so that every point is inside.
-                    let d = outward.dot(a) + flat;
-                    let known = faces[..count]
-                        .iter()
-                        .any(|&(m, e)| m.dot(outward) > 1.0 - 1e-12 && (e - d).abs() <= flat);
-                    if !known && count < MAX_PLANES {
-                        faces[count] = (outward, d);
-                        count += 1;
+                    if !faces.try_plane((b - a).cross(c - a), a, points, size) {
+                        return shaft;
                     }
                 }
             }
         }
-        shaft.set_faces(&faces[..count], many);
+        shaft.set_faces(&faces.planes[..faces.count], many);
+        shaft
+    }
+
+    /// The convex hull of two convex polygons `a` and `b` (corners in order): its faces
+    /// are the polygons' own planes where the other lies on one side, and planes through
+    /// an edge of one and a corner of the other with both on one side. The same as
+    /// [`Shaft::hull`] of their corners, from fewer candidate planes.
+    pub fn between(a: &[DVec3], b: &[DVec3]) -> Shaft {
+        let many = a.len() + b.len() > MAX_POINTS;
+        let mut shaft = Shaft::empty(a.iter().chain(b).copied());
+        if many || a.len() < 3 || b.len() < 3 {
+            return shaft;
+        }
+        let mut points = [DVec3::ZERO; MAX_POINTS];
+        for (slot, p) in points.iter_mut().zip(a.iter().chain(b)) {
+            *slot = *p;
+        }
+        let points = &points[..a.len() + b.len()];
+        let size = (shaft.hi - shaft.lo).max_element() as f64;
+        let mut faces = Faces::default();
+        let plane = |corners: &[DVec3]| {
+            let n = corners.len();
+            (0..n)
+                .map(|k| corners[k].cross(corners[(k + 1) % n]))
+                .sum::<DVec3>()
+        };
+        for polygon in [a, b] {
+            if !faces.try_plane(plane(polygon), polygon[0], points, size) {
+                return shaft;
+            }
+        }
+        for (p, q) in [(a, b), (b, a)] {
+            for k in 0..p.len() {
+                let (start, end) = (p[k], p[(k + 1) % p.len()]);
+                for v in q {
+                    faces.try_plane((end - start).cross(*v - start), start, points, size);
+                }
+            }
+        }
+        shaft.set_faces(&faces.planes[..faces.count], false);
         shaft
     }
 
@@ -313,6 +373,34 @@ mod tests {
                     .iter()
                     .any(|&(m, e)| n.dot(m) > 1.0 - 1e-5 && (d - e).abs() < 1e-5);
                 assert!(same, "face {n} {d} of the pyramid is not the hull's");
+            }
+        }
+    }
+
+    /// Two polygons' hull has the faces the search over their corners finds.
+    #[test]
+    fn hull_between_two_polygons_is_their_corners_hull() {
+        let mut rng = Rng::for_pair(5, 0, 0);
+        for trial in 0..200 {
+            let mut point = || DVec3::new(rng.next_f64(), rng.next_f64(), rng.next_f64());
+            let (c, d, u, v, w) = (point(), point() * 2.0, point(), point(), point());
+            let a = [c, c + u * 0.5, c + u * 0.5 + v * 0.3, c + v * 0.3];
+            // Triangles too, and a pair sharing an edge (a wall on a floor).
+            let b: Vec<DVec3> = match trial % 3 {
+                0 => vec![d, d + w * 0.4, d + v * 0.4],
+                1 => vec![a[1], a[0], a[0] + w, a[1] + w],
+                _ => vec![d, d + u * 0.2, d + u * 0.2 + w * 0.3, d + w * 0.3],
+            };
+            let between = Shaft::between(&a, &b);
+            let mut points = a.to_vec();
+            points.extend(&b);
+            let hull = Shaft::hull(&points);
+            assert_eq!(between.solid, hull.solid);
+            assert_eq!(between.planes_len, hull.planes_len, "trial {trial}");
+            for &(n, e) in between.planes() {
+                let same = (hull.planes().iter())
+                    .any(|&(m, f)| n.dot(m) > 1.0 - 1e-5 && (e - f).abs() < 1e-5);
+                assert!(same, "trial {trial}: face {n} {e} is not the hull's");
             }
         }
     }
