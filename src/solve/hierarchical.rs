@@ -754,13 +754,21 @@ impl<'a> Solver<'a> {
                 continue;
             }
             let factors = link::factors(&self.h, l.receiver, self.h.children(l.source));
+            // A hull that holds nothing holds nothing between the receiver and any part of
+            // the source: one test in place of four children's rays.
+            let clear = l.visibility == 1.0
+                && link::clear_between(&self.h, l.receiver, l.source, self.visibility, self.offset);
             for (k, (f, slope)) in self.h.children(l.source).zip(factors) {
                 // The parts of a source hidden from the receiver are often those the
                 // blocker darkens (the floor under a table, seen from the ceiling): the
                 // parent's visibility with each child's radiosity would count that
                 // darkness twice. Every child casts, whatever its parent found: casting
                 // only where that was partial would bias the links toward 0 and 1.
-                let visibility = self.estimate_visibility(l.receiver, k, CHILD_RAYS);
+                let visibility = if clear {
+                    1.0
+                } else {
+                    self.estimate_visibility(l.receiver, k, CHILD_RAYS)
+                };
                 let child = Link {
                     source: k,
                     factor: f as f32,
