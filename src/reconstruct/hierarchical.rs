@@ -10,8 +10,9 @@
 //! point formula for cluster sources, and
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
 //! visible cast their shadow rays again from `x`, and so does every patch source that would
-//! bring a tenth of the leaf's irradiance unoccluded, whatever its link found, with five
-//! times the rays (twice for a hundredth). The four links to a split source's
+//! bring a tenth of the leaf's irradiance unoccluded, whatever its link found, unless
+//! nothing meets the shaft between `x` and it; then with ten times the rays (twice for a
+//! hundredth). The four links to a split source's
 //! children are taken as one link to the source where it is far (beyond three radii),
 //! seen with the radiosity of the parts they see. A patch source split below the level it is
 //! taken at adds how its radiosity varies about its mean `B_S`, to first order: far from
@@ -24,7 +25,7 @@ use crate::form_factor::link::{self, Link};
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{clear_toward, kernel, shoot};
 use crate::mesh::hierarchy::{axis_weights, NodeId, NO_NODE};
-use crate::solve::hierarchical::{max3, HierarchicalSolution, MANY_RAYS, MORE_RAYS};
+use crate::solve::hierarchical::{max3, HierarchicalSolution, MORE_RAYS};
 use crate::visibility::Visibility;
 use glam::DVec3;
 use std::f64::consts::PI;
@@ -38,11 +39,17 @@ const NEAR: f64 = 3.0;
 const NEAREST: f64 = 1.5;
 
 /// A source that would bring more than this share of its point's leaf's irradiance
-/// unoccluded casts its shadow rays again from the point, [`MANY_RAYS`] times the usual
-/// (as the solver's links that carry much), whatever its link found; one that would bring
+/// unoccluded casts its shadow rays again from the point, [`PENUMBRA_RAYS`] times the
+/// usual, whatever its link found, unless the shaft to it is clear; one that would bring
 /// more than [`SOME`] of it, and is partly visible, [`MORE_RAYS`] times.
 const MUCH: f64 = 0.1;
 const SOME: f64 = 0.01;
+
+/// Shadow rays, in multiples of the usual, from a point to a source that brings it much
+/// light and whose shaft holds something: the point is then most likely in its penumbra,
+/// where the rays' noise is what shows. Cornell box, six seeds: 5 gave 0.99 % probe error,
+/// 10 gives 0.94 %, 20 0.92 % for a quarter more of the display's rays.
+const PENUMBRA_RAYS: usize = 10;
 
 /// A point on a surface.
 #[derive(Clone, Copy, Debug)]
@@ -266,7 +273,7 @@ impl Gather<'_> {
             1.0
         } else if (share > MUCH || (v > 0.0 && v < 1.0)) && self.shadow_rays > 0 {
             let rays = if share > MUCH {
-                MANY_RAYS
+                PENUMBRA_RAYS
             } else if share > SOME {
                 MORE_RAYS
             } else {

@@ -79,9 +79,9 @@ const VISIBILITY_SLOPE_RAYS: usize = 16;
 
 /// Shadow rays, in multiples of the usual, for patch links that carry more than the link
 /// tolerance allows, and for those that carry more than a tenth of it (see
-/// [`Solver::ray_scale`]); the display takes the same for the sources that bring a point
-/// much of its light.
-pub(crate) const MANY_RAYS: usize = 5;
+/// [`Solver::ray_scale`]); the display takes the second for the partly visible sources
+/// that bring a point a hundredth of its light.
+const MANY_RAYS: usize = 5;
 pub(crate) const MORE_RAYS: usize = 2;
 
 /// Shadow rays, in multiples of the usual, for each child of a split source that a link is
