@@ -223,18 +223,19 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
         .map(|(x, y)| (y / x - 1.0).abs())
         .fold(0.0, f64::max);
     // Measured: the leaves' means agree within 16 % (lowest on the block faces, whose leaves
-    // along the floor come out dark); the gathered display scores 1.01 % on the probes
-    // against the dense solver's 1.2 % (1.06 % before partly visible links into receivers
-    // crossed by a footprint's edge were judged more tightly, 1.32 % before sources that
-    // bring a vertex much of its light cast their rays again from it whatever their link
-    // found, 1.39 % before shadow rays were weighted by their kernels, fixed in number
-    // before casting and cast for each child of a split source). Without the sources'
-    // first moments 2.34 % (ceiling 2.2 % low), without the blocks' footprints left out of
-    // the floor's leaves 3.0 %, and with links gathering from split sources' averages
-    // rather than their children 4.0 %.
+    // along the floor come out dark); the gathered display scores 0.935 % on the probes against
+    // the dense solver's 1.2 % (1.01 % with five times the usual rays, not ten, to the sources
+    // that bring a vertex much and whose shaft is not clear, 1.06 % before partly visible links
+    // into receivers crossed by a footprint's edge were judged more tightly, 1.32 % before
+    // sources that bring a vertex much of its light cast their rays again from it whatever
+    // their link found, 1.39 % before shadow rays were weighted by their kernels, fixed in
+    // number before casting and cast for each child of a split source). Without the sources'
+    // first moments 2.34 % (ceiling 2.2 % low), without the blocks' footprints left out of the
+    // floor's leaves 3.0 %, and with links gathering from split sources' averages rather than
+    // their children 4.0 %.
     assert!(worst < 0.2, "surface means differ by {worst}");
     let score = evaluate::score(&hier.lit, &probes, Matching::default());
-    assert!(score.overall.rel_rms < 0.013, "{}", score.overall.rel_rms);
+    assert!(score.overall.rel_rms < 0.010, "{}", score.overall.rel_rms);
     // Along the blocks' contact with the floor, their faces' lowest probes (1.65 cm up):
     // 2.21 % now, 2.50 % with the contact judged like any other receiver.
     let contact: Vec<_> = probes
