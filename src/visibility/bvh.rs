@@ -206,39 +206,32 @@ impl Bvh {
             return false;
         }
         let lanes = ShaftLanes::new(shaft);
-        let mut stack = [0u32; STACK_SIZE];
-        let mut pending = 1; // the root, stack[0]
-        while pending > 0 {
-            pending -= 1;
-            let node = &self.nodes[stack[pending] as usize];
-            let mut hits = lanes.may_meet(node);
-            while hits != 0 {
-                let slot = hits.trailing_zeros() as usize;
-                hits &= hits - 1;
-                let (child, count) = (node.child[slot] as usize, node.count[slot] as usize);
-                if count == 0 {
-                    stack[pending] = child as u32;
-                    pending += 1;
-                } else if self.triangles[child..child + count]
-                    .iter()
-                    .any(|triangle| shaft.may_meet_triangle(triangle))
-                {
-                    return true;
-                }
-            }
-        }
-        false
+        self.search(
+            |node| lanes.may_meet(node),
+            |triangle| shaft.may_meet_triangle(triangle),
+        )
     }
 
     fn traverse<const KZ: usize>(&self, origin: Vec3, direction: Vec3) -> bool {
         let ray = RaySpace::new::<KZ>(origin, direction);
         let slabs = Slabs::new(origin, direction);
+        self.search(
+            |node| slabs.entered(node),
+            |triangle| ray.hits::<KZ>(triangle),
+        )
+    }
+
+    /// Whether a triangle passes `hit` in some leaf reached from the root through the
+    /// children that `enter` selects (bit `i` for slot `i`); the first such triangle ends
+    /// the search.
+    #[inline(always)]
+    fn search(&self, enter: impl Fn(&Node) -> u32, hit: impl Fn(&[Vec3; 3]) -> bool) -> bool {
         let mut stack = [0u32; STACK_SIZE];
         let mut pending = 1; // the root, stack[0]
         while pending > 0 {
             pending -= 1;
             let node = &self.nodes[stack[pending] as usize];
-            let mut hits = slabs.entered(node);
+            let mut hits = enter(node);
             while hits != 0 {
                 let slot = hits.trailing_zeros() as usize;
                 hits &= hits - 1;
@@ -246,10 +239,7 @@ impl Bvh {
                 if count == 0 {
                     stack[pending] = child as u32;
                     pending += 1;
-                } else if self.triangles[child..child + count]
-                    .iter()
-                    .any(|triangle| ray.hits::<KZ>(triangle))
-                {
+                } else if self.triangles[child..child + count].iter().any(&hit) {
                     return true;
                 }
             }
