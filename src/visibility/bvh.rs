@@ -23,7 +23,7 @@
 //!   roundings need not agree). Both sides count as hits.
 
 use super::shaft::{Shaft, MAX_PLANES};
-use glam::{Vec3, Vec3A, Vec4};
+use glam::{BVec4A, Vec3, Vec3A, Vec4};
 
 /// Bins per axis in the SAH build.
 const BINS: usize = 16;
@@ -80,23 +80,23 @@ impl Node {
 
 /// A node of the binary tree the build makes first.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct BinaryNode {
-    pub(super) bounds: Aabb,
+struct BinaryNode {
+    bounds: Aabb,
     /// Interior: index of the left child (the right one follows). Leaf: first triangle.
-    pub(super) first: u32,
+    first: u32,
     /// Number of triangles; 0 marks an interior node.
-    pub(super) count: u32,
+    count: u32,
 }
 
 /// An axis-aligned box; SIMD vectors, because the build spends its time growing these.
 #[derive(Clone, Copy, Debug)]
-pub(super) struct Aabb {
-    pub(super) min: Vec3A,
-    pub(super) max: Vec3A,
+struct Aabb {
+    min: Vec3A,
+    max: Vec3A,
 }
 
 impl Aabb {
-    pub(super) const EMPTY: Aabb = Aabb {
+    const EMPTY: Aabb = Aabb {
         min: Vec3A::splat(f32::INFINITY),
         max: Vec3A::splat(f32::NEG_INFINITY),
     };
@@ -249,7 +249,7 @@ impl Bvh {
 }
 
 /// The bounding box of each triangle.
-pub(super) fn triangle_boxes(triangles: &[[Vec3; 3]]) -> Vec<Aabb> {
+fn triangle_boxes(triangles: &[[Vec3; 3]]) -> Vec<Aabb> {
     triangles
         .iter()
         .map(|triangle| {
@@ -264,7 +264,7 @@ pub(super) fn triangle_boxes(triangles: &[[Vec3; 3]]) -> Vec<Aabb> {
 
 /// Builds the binary SAH tree over triangle boxes; returns its nodes (root first, siblings
 /// adjacent) and the triangle order its leaves refer to.
-pub(super) fn build_binary(boxes: &[Aabb]) -> (Vec<BinaryNode>, Vec<u32>) {
+fn build_binary(boxes: &[Aabb]) -> (Vec<BinaryNode>, Vec<u32>) {
     // The build permutes these in place, so each node's triangles are one contiguous run
     // that binning streams through.
     let mut references: Vec<Reference> = boxes
@@ -430,7 +430,7 @@ impl ShaftLanes {
     /// plane leaves it wholly outside.
     #[inline(always)]
     fn may_meet(&self, node: &Node) -> u32 {
-        let mut alive = Vec4::splat(1.0).cmpgt(Vec4::ZERO);
+        let mut alive = BVec4A::TRUE;
         for axis in 0..3 {
             alive &= node.bounds[0][axis].cmple(self.hi[axis]);
             alive &= node.bounds[1][axis].cmpge(self.lo[axis]);
