@@ -13,9 +13,9 @@
 //!
 //! A triangle cannot meet the interior when one plane leaves it outside: a face plane of `H`
 //! with all three vertices beyond it, or the triangle's own plane with all of `H` on one
-//! side (a surface the shaft only touches, such as the floor a wall patch stands on). Boxes
-//! of a binary SAH tree are culled the same way, by the face planes, before their triangles
-//! are read. The test is conservative (a triangle it keeps may still miss `H`; then rays are
+//! side (a surface the shaft only touches, such as the floor a wall patch stands on). The
+//! boxes of the crate's BVH are culled the same way, by the face planes, four children at a
+//! time, before their triangles are read. The test is conservative (a triangle it keeps may still miss `H`; then rays are
 //! cast as usual), except that a triangle within a rounding margin of a face, about
 //! `1e-6` of the coordinates, counts as outside: rays grazing a face at that distance are a
 //! vanishing share.
