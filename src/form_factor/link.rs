@@ -24,7 +24,7 @@
 
 use super::kernel;
 use super::sample::{self, Rng};
-use crate::mesh::hierarchy::{axis_weights, Hierarchy, NodeId};
+use crate::mesh::hierarchy::{axis_weights, Hierarchy, Node, NodeId};
 use crate::visibility::shaft::Shaft;
 use crate::visibility::Visibility;
 use glam::{DVec3, Vec3};
@@ -473,7 +473,7 @@ pub fn clear_between(
     if !(rn.is_patch() && sn.is_patch()) {
         return false;
     }
-    let lifted = |n: &crate::mesh::hierarchy::Node| {
+    let lifted = |n: &Node| {
         let (mut corners, count) = n.corners_f64();
         let lift = n.normal.as_dvec3() * offset;
         corners[..count].iter_mut().for_each(|c| *c += lift);

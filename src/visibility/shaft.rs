@@ -108,35 +108,17 @@ impl Faces {
     }
 }
 
-impl Shaft {
-    /// The convex hull of `points`. Its faces are the planes through three of the points
-    /// with every point on one side. More than [`MAX_POINTS`] points make a shaft that is
-    /// never clear.
-    pub fn hull(points: &[DVec3]) -> Shaft {
-        let many = points.len() > MAX_POINTS;
-        let points = &points[..points.len().min(MAX_POINTS)];
-        let mut shaft = Shaft::empty(points.iter().copied());
-        let size = (shaft.hi - shaft.lo).max_element() as f64;
-        let n = points.len();
-        let mut faces = Faces::default();
-        for i in 0..n {
-            for j in i + 1..n {
-                for k in j + 1..n {
-                    let (a, b, c) = (points[i], points[j], points[k]);
-                    if !faces.try_plane((b - a).cross(c - a), a, points, size) {
-                        return shaft;
-                    }
-                }
-            }
-        }
-        shaft.set_faces(&faces.planes[..faces.count], many);
-        shaft
-    }
+/// Twice a planar polygon's area along its front normal (corners counter-clockwise seen
+/// from the front).
+fn area_normal(corners: &[DVec3]) -> DVec3 {
+    let n = corners.len();
+    (0..n).map(|k| corners[k].cross(corners[(k + 1) % n])).sum()
+}
 
+impl Shaft {
     /// The convex hull of two convex polygons `a` and `b` (corners in order): its faces
     /// are the polygons' own planes where the other lies on one side, and planes through
-    /// an edge of one and a corner of the other with both on one side. The same as
-    /// [`Shaft::hull`] of their corners, from fewer candidate planes.
+    /// an edge of one and a corner of the other with both on one side.
     pub fn between(a: &[DVec3], b: &[DVec3]) -> Shaft {
         let many = a.len() + b.len() > MAX_POINTS;
         let mut shaft = Shaft::empty(a.iter().chain(b).copied());
@@ -150,14 +132,8 @@ impl Shaft {
         let points = &points[..a.len() + b.len()];
         let size = (shaft.hi - shaft.lo).max_element() as f64;
         let mut faces = Faces::default();
-        let plane = |corners: &[DVec3]| {
-            let n = corners.len();
-            (0..n)
-                .map(|k| corners[k].cross(corners[(k + 1) % n]))
-                .sum::<DVec3>()
-        };
         for polygon in [a, b] {
-            if !faces.try_plane(plane(polygon), polygon[0], points, size) {
+            if !faces.try_plane(area_normal(polygon), polygon[0], points, size) {
                 return shaft;
             }
         }
@@ -169,13 +145,13 @@ impl Shaft {
                 }
             }
         }
-        shaft.set_faces(&faces.planes[..faces.count], false);
+        shaft.set_faces(&faces.planes[..faces.count]);
         shaft
     }
 
     /// The pyramid from `apex` to the convex polygon `corners` (in order, at most
     /// `MAX_POINTS - 1` of them): its base's plane and one side through the apex and each
-    /// edge. The same as [`Shaft::hull`] of the points, without searching for the faces.
+    /// edge.
     pub fn pyramid(apex: DVec3, corners: &[DVec3]) -> Shaft {
         let n = corners.len();
         let mut shaft = Shaft::empty(std::iter::once(apex).chain(corners.iter().copied()));
@@ -183,10 +159,7 @@ impl Shaft {
             return shaft;
         }
         let centre = corners.iter().sum::<DVec3>() / n as f64;
-        let mut base = DVec3::ZERO;
-        for k in 0..n {
-            base += corners[k].cross(corners[(k + 1) % n]);
-        }
+        let base = area_normal(corners);
         let height = base.normalize_or_zero().dot(apex - centre);
         let size = (shaft.hi - shaft.lo).max_element() as f64;
         if height.abs() <= FLAT * size {
@@ -205,7 +178,7 @@ impl Shaft {
             };
             faces[k + 1] = (side, side.dot(apex));
         }
-        shaft.set_faces(&faces[..n + 1], false);
+        shaft.set_faces(&faces[..n + 1]);
         shaft
     }
 
@@ -240,15 +213,14 @@ impl Shaft {
     }
 
     /// Keeps the outward face planes `(n, d)`, `n . p <= d` inside, each moved in by the
-    /// touching margin; a shaft of fewer than four faces, or of too `many` points, is never
-    /// clear.
-    fn set_faces(&mut self, faces: &[(DVec3, f64)], many: bool) {
+    /// touching margin; a shaft of fewer than four faces is never clear.
+    fn set_faces(&mut self, faces: &[(DVec3, f64)]) {
         let margin = self.margin as f64;
         for (slot, &(normal, d)) in faces.iter().take(MAX_PLANES).enumerate() {
             self.planes[slot] = (normal.as_vec3().into(), (d - margin) as f32);
         }
         self.planes_len = faces.len().min(MAX_PLANES);
-        self.solid = faces.len() >= 4 && !many;
+        self.solid = faces.len() >= 4;
     }
 
     /// Whether the points span a volume: a flat shaft is never clear.
@@ -294,6 +266,28 @@ mod tests {
     use crate::form_factor::sample::Rng;
     use crate::visibility::{Backend, Visibility};
 
+    /// The reference: the convex hull of `points`, its faces searched among the planes
+    /// through any three of them with every point on one side.
+    fn hull(points: &[DVec3]) -> Shaft {
+        assert!(points.len() <= MAX_POINTS);
+        let mut shaft = Shaft::empty(points.iter().copied());
+        let size = (shaft.hi - shaft.lo).max_element() as f64;
+        let n = points.len();
+        let mut faces = Faces::default();
+        for i in 0..n {
+            for j in i + 1..n {
+                for k in j + 1..n {
+                    let (a, b, c) = (points[i], points[j], points[k]);
+                    if !faces.try_plane((b - a).cross(c - a), a, points, size) {
+                        return shaft;
+                    }
+                }
+            }
+        }
+        shaft.set_faces(&faces.planes[..faces.count]);
+        shaft
+    }
+
     fn tree(triangles: &[[Vec3; 3]]) -> Visibility {
         Visibility::new(triangles, Backend::Bvh).unwrap()
     }
@@ -308,14 +302,14 @@ mod tests {
     fn hull_of_a_box_has_its_six_faces() {
         let mut points = square(0.0, 1.0);
         points.extend(square(1.0, 1.0));
-        let shaft = Shaft::hull(&points);
+        let shaft = hull(&points);
         assert!(shaft.solid);
         assert_eq!(shaft.planes_len, 6);
     }
 
     #[test]
     fn flat_hull_is_never_clear() {
-        let shaft = Shaft::hull(&square(0.0, 1.0));
+        let shaft = hull(&square(0.0, 1.0));
         assert!(!shaft.solid);
         assert!(!tree(&[]).clear(&shaft));
     }
@@ -326,7 +320,7 @@ mod tests {
     fn blockers_between_facing_squares() {
         let mut points = square(0.0, 1.0);
         points.extend(square(1.0, 1.0));
-        let shaft = Shaft::hull(&points);
+        let shaft = hull(&points);
         let floor = [
             Vec3::new(-5.0, -5.0, 0.0),
             Vec3::new(5.0, -5.0, 0.0),
@@ -364,7 +358,7 @@ mod tests {
             let pyramid = Shaft::pyramid(apex, &polygon);
             let mut points = vec![apex];
             points.extend(polygon);
-            let hull = Shaft::hull(&points);
+            let hull = hull(&points);
             assert!(pyramid.solid && hull.solid);
             assert_eq!(pyramid.planes_len, hull.planes_len);
             for &(n, d) in pyramid.planes() {
@@ -394,7 +388,7 @@ mod tests {
             let between = Shaft::between(&a, &b);
             let mut points = a.to_vec();
             points.extend(&b);
-            let hull = Shaft::hull(&points);
+            let hull = hull(&points);
             assert_eq!(between.solid, hull.solid);
             assert_eq!(between.planes_len, hull.planes_len, "trial {trial}");
             for &(n, e) in between.planes() {
@@ -434,7 +428,7 @@ mod tests {
             let polygon = [corner, corner + u, corner + u + v, corner + v];
             let mut points = vec![x];
             points.extend(polygon);
-            if !caster.clear(&Shaft::hull(&points)) {
+            if !caster.clear(&hull(&points)) {
                 continue;
             }
             clear += 1;
