@@ -131,7 +131,8 @@ fn largest_coprime_stride(n: usize, rng: &mut Rng) -> usize {
     }
 }
 
-fn gcd(mut a: usize, mut b: usize) -> usize {
+/// Greatest common divisor.
+pub(crate) fn gcd(mut a: usize, mut b: usize) -> usize {
     while b != 0 {
         (a, b) = (b, a % b);
     }

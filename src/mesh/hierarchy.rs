@@ -13,10 +13,16 @@
 //!   area along any unit `w` is bounded by `P(w) <= sum_a |w_a| P(sign(w_a) a)` (exact for
 //!   axis-aligned patches).
 //!
+//! Each scene surface is tested once for convexity: whether every vertex of it lies on or
+//! behind the plane of every polygon of it. Two disjoint parts of a convex surface (of a
+//! sphere, of one wall) exchange no light, `F = 0`, since a point sees nothing behind its
+//! own plane; [`Hierarchy::on_one_convex_surface`] says so of two nodes.
+//!
 //! Patch roots are numbered first, clusters next, subdivisions after, so a patch root's id
 //! is its index in [`Hierarchy::roots_of`] order.
 
-use crate::scene::{MaterialId, Scene};
+use crate::form_factor::sample::gcd;
+use crate::scene::{MaterialId, Scene, SurfaceId};
 use glam::{DVec3, Vec3};
 use std::ops::Range;
 
@@ -100,6 +106,8 @@ pub struct Cluster {
     /// The normal every patch below shares (within [`FLAT_COS`]), if they share one: such a
     /// flat cluster emits and receives by one clamped cosine, exactly.
     pub normal: Option<Vec3>,
+    /// The scene surface every patch below lies on, if they lie on one.
+    pub surface: Option<SurfaceId>,
     /// Bounding box.
     pub lo: Vec3,
     /// Bounding box.
@@ -121,11 +129,26 @@ pub struct Hierarchy {
     pub area_prefix: Vec<f64>,
     /// Patch roots of each input polygon: `root_start[p]..root_start[p + 1]`.
     root_start: Vec<u32>,
+    /// Surface of each input polygon.
+    surface_of: Vec<SurfaceId>,
+    /// Whether each of the scene's surfaces is convex: every vertex of it on or behind the
+    /// plane of every polygon of it.
+    convex: Vec<bool>,
 }
 
 /// Cosine of the widest angle between patch normals in a flat cluster (0.8 degrees): the
 /// clamped cosines of its patches then differ by at most 0.014 from their common one.
 pub const FLAT_COS: f32 = 0.9999;
+
+/// How far in front of a polygon's plane, relative to its surface's size, a vertex of the
+/// surface may lie and the surface still count as convex: f32 corners and normals are good
+/// to about 1e-7 of the coordinates, and a pair of points that faces by less than this
+/// exchanges next to nothing.
+const CONVEX_MARGIN: f64 = 1e-5;
+
+/// Nodes a surface's convexity test may visit, per patch root of it: a sphere of 1,848
+/// triangles takes about 300.
+const CONVEX_VISITS: usize = 1024;
 
 /// Deepest subdivision of a display cell below its patch root.
 const DISPLAY_DEPTH: u8 = 24;
@@ -201,6 +224,8 @@ impl Hierarchy {
             order: Vec::new(),
             area_prefix: Vec::new(),
             root_start,
+            surface_of: scene.polygons.iter().map(|p| p.surface).collect(),
+            convex: Vec::new(),
         };
         let mut order: Vec<NodeId> = (0..h.nodes.len() as u32).collect();
         if !order.is_empty() {
@@ -214,7 +239,104 @@ impl Hierarchy {
             h.area_prefix.push(sum);
         }
         h.order = order;
+        h.convex = h.convex_surfaces(scene.surfaces.len());
         h
+    }
+
+    /// Which surfaces are convex: for each, whether every vertex of it lies on or behind
+    /// the plane of every patch root of it, within [`CONVEX_MARGIN`] of its size. The
+    /// vertices are searched through the largest clusters that hold nothing but the
+    /// surface, skipping those wholly behind the plane; planes are tried spread over the
+    /// surface, so that one with something in front of it is met early. A surface whose
+    /// search takes more than [`CONVEX_VISITS`] nodes a root counts as not convex (a tilted
+    /// floor of many tiles, whose clusters' boxes all straddle each tile's plane).
+    fn convex_surfaces(&self, count: usize) -> Vec<bool> {
+        let mut parts: Vec<Vec<NodeId>> = vec![Vec::new(); count];
+        let mut stack = Vec::from_iter((self.top != NO_NODE).then_some(self.top));
+        while let Some(id) = stack.pop() {
+            match self.surface(id) {
+                Some(s) => parts[s as usize].push(id),
+                None => stack.extend(self.children(id)),
+            }
+        }
+        let roots = |part: NodeId| {
+            let n = &self.nodes[part as usize];
+            match n.kind {
+                Kind::Patch => vec![part],
+                Kind::Cluster => {
+                    let r = &self.clusters[n.children as usize].roots;
+                    self.order[r.start as usize..r.end as usize].to_vec()
+                }
+            }
+        };
+        let mut stack = Vec::new();
+        parts
+            .iter()
+            .map(|parts| {
+                let roots: Vec<NodeId> = parts.iter().flat_map(|&p| roots(p)).collect();
+                let (lo, hi) = (roots.iter().flat_map(|&r| self.corners(r)))
+                    .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), c| {
+                        (lo.min(*c), hi.max(*c))
+                    });
+                let margin = CONVEX_MARGIN * (hi - lo).length() as f64;
+                let mut budget = CONVEX_VISITS * roots.len();
+                let len = roots.len();
+                // A stride coprime with the count visits every root once, far apart.
+                let mut stride = (len * 5 / 8).max(1);
+                while len > 1 && gcd(stride, len) != 1 {
+                    stride += 1;
+                }
+                (0..len).all(|k| {
+                    let p = &self.nodes[roots[(k * stride) % len] as usize];
+                    let n = p.normal.as_dvec3();
+                    let offset = n.dot(p.corners[0].as_dvec3()) + margin;
+                    stack.clear();
+                    stack.extend_from_slice(parts);
+                    while let Some(id) = stack.pop() {
+                        if budget == 0 {
+                            return false;
+                        }
+                        budget -= 1;
+                        let node = &self.nodes[id as usize];
+                        if node.is_patch() {
+                            if self
+                                .corners(id)
+                                .iter()
+                                .any(|v| n.dot(v.as_dvec3()) > offset)
+                            {
+                                return false;
+                            }
+                            continue;
+                        }
+                        let c = &self.clusters[node.children as usize];
+                        let (centre, half) = ((c.lo + c.hi) / 2.0, (c.hi - c.lo) / 2.0);
+                        if n.dot(centre.as_dvec3()) + n.abs().dot(half.as_dvec3()) > offset {
+                            stack.extend(c.children);
+                        }
+                    }
+                    true
+                })
+            })
+            .collect()
+    }
+
+    /// The scene surface node `id` lies on, if all of it lies on one.
+    pub fn surface(&self, id: NodeId) -> Option<SurfaceId> {
+        let n = &self.nodes[id as usize];
+        match n.kind {
+            Kind::Patch => Some(self.surface_of[n.polygon as usize]),
+            Kind::Cluster => self.clusters[n.children as usize].surface,
+        }
+    }
+
+    /// Whether all of nodes `a` and `b` lie on one convex surface. Then, if they are
+    /// disjoint, neither sees any of the other: a point sees nothing behind its own plane,
+    /// and the whole surface lies behind the plane of each of its patches.
+    pub fn on_one_convex_surface(&self, a: NodeId, b: NodeId) -> bool {
+        match (self.surface(a), self.surface(b)) {
+            (Some(x), Some(y)) => x == y && self.convex[x as usize],
+            _ => false,
+        }
     }
 
     fn patch(
@@ -333,8 +455,13 @@ impl Hierarchy {
             }
             _ => None,
         };
+        let surface = match [left, right].map(|c| self.surface(c)) {
+            [Some(a), Some(b)] if a == b => Some(a),
+            _ => None,
+        };
         self.clusters.push(Cluster {
             children: [left, right],
+            surface,
             roots: start as u32..end as u32,
             projected,
             max_reflectance,
@@ -359,6 +486,12 @@ impl Hierarchy {
         self.nodes[left as usize].parent = id;
         self.nodes[right as usize].parent = id;
         id
+    }
+
+    /// A patch's corners (none for a cluster).
+    fn corners(&self, id: NodeId) -> &[Vec3] {
+        let n = &self.nodes[id as usize];
+        &n.corners[..n.len as usize]
     }
 
     /// A node.
@@ -521,7 +654,9 @@ impl Hierarchy {
         (self.nodes.capacity() * std::mem::size_of::<Node>()
             + self.clusters.capacity() * std::mem::size_of::<Cluster>()
             + self.order.capacity() * 4
-            + self.area_prefix.capacity() * 8) as u64
+            + self.area_prefix.capacity() * 8
+            + self.surface_of.capacity() * 4
+            + self.convex.capacity()) as u64
     }
 }
 
@@ -568,6 +703,79 @@ mod tests {
         // Projected areas: the red and green walls face each other, and the blocks' sides
         // cancel, so as much area faces +x as -x.
         assert!((c.projected[0] - c.projected[1]).abs() < 0.05 * c.projected[0]);
+    }
+
+    /// The unit square and a sphere of 400 triangles (radius 1 about (0, 0, 3)), whose faces
+    /// `change` may move or turn, as a scene and its hierarchy.
+    fn square_and_sphere(change: impl Fn(Vec<Vec3>) -> Vec<Vec3>) -> (Scene, Hierarchy) {
+        let (mut b, m) = crate::scene::unit_square_builder();
+        let (mut sphere, n) = crate::scene::unit_square_builder();
+        crate::scene::generate::add_sphere(&mut sphere, Vec3::new(0.0, 0.0, 3.0), 1.0, 400, n);
+        for p in sphere.build().unwrap().polygons.into_iter().skip(1) {
+            b.face("sphere", change(p.vertices), m);
+        }
+        let scene = b.build().unwrap();
+        let h = Hierarchy::new(&scene);
+        (scene, h)
+    }
+
+    #[test]
+    fn parts_of_a_convex_surface_are_known_and_none_faces_another() {
+        let (scene, h) = square_and_sphere(|v| v);
+        let sphere = scene.polygons.last().unwrap().surface;
+        assert_eq!(scene.surfaces.len(), 2);
+        assert!(h.convex[sphere as usize]);
+        // Every cluster of sphere triangles only is one convex surface with every other.
+        let parts: Vec<NodeId> = (0..h.len() as NodeId)
+            .filter(|&id| !h.node(id).is_patch() && h.surface(id) == Some(sphere))
+            .collect();
+        assert!(parts.len() > 300, "{} clusters", parts.len());
+        assert!(parts.iter().all(|&a| h.on_one_convex_surface(a, parts[0])));
+        let square = (0..h.root_count() as NodeId)
+            .find(|&r| h.node(r).polygon == 0)
+            .unwrap();
+        assert!(!h.on_one_convex_surface(square, parts[0]));
+        // What that claims: no two points of two triangles face each other.
+        let mut rng = crate::form_factor::sample::Rng::for_pair(7, 1, 2);
+        let roots = h.root_count() as u64;
+        let point = |rng: &mut crate::form_factor::sample::Rng| loop {
+            let r = (rng.next_u64() % roots) as NodeId;
+            if h.node(r).polygon != 0 {
+                return crate::form_factor::link::sample_point(&h, r, rng);
+            }
+        };
+        for _ in 0..20_000 {
+            let ((x, nx), (y, ny)) = (point(&mut rng), point(&mut rng));
+            let d = y - x;
+            assert!(!(d.dot(nx) > 1e-6 && -d.dot(ny) > 1e-6), "{x} {y}");
+        }
+    }
+
+    #[test]
+    fn a_sphere_seen_from_inside_or_dented_is_not_convex() {
+        let inside = square_and_sphere(|mut v| {
+            v.reverse();
+            v
+        });
+        // One vertex (at the equator, on +x) pulled in by 2 % of the radius.
+        let at = Vec3::new(1.0, 0.0, 3.0);
+        let dented = square_and_sphere(|v| {
+            v.into_iter()
+                .map(|p| {
+                    if p.distance(at) < 1e-4 {
+                        at - 0.02 * Vec3::X
+                    } else {
+                        p
+                    }
+                })
+                .collect()
+        });
+        for (scene, h) in [inside, dented] {
+            assert_eq!(scene.surfaces.len(), 2);
+            let sphere = scene.polygons.last().unwrap().surface;
+            assert!(!h.convex[sphere as usize]);
+            assert!(h.convex[scene.polygons[0].surface as usize]);
+        }
     }
 
     #[test]

@@ -29,6 +29,11 @@
 //!   ends' patches face, so a link whose shadow rays drew no pair of points facing each
 //!   other (two sides of a sphere) is dropped.
 //!
+//! Two parts of one convex surface (a sphere's) see nothing of each other, so they are
+//! never linked, and a cluster of one convex surface has no links among its parts: without
+//! this, their shadow rays would look for a pair of points facing each other, find none,
+//! and drop the link, at the cost of most of a room's cluster links.
+//!
 //! Where a solid stands on a polygon, the part of each patch under its footprint is left out:
 //! it counts in no area, and a receiver's shadow rays start on its open part only (from
 //! under the solid they would arrive nowhere).
@@ -547,8 +552,9 @@ impl<'a> Solver<'a> {
             Candidate::Existing(l) => (l.receiver, l.source, Some(l)),
         };
         if r == s {
-            // A cluster's light among its own children; a planar patch sees nothing of itself.
-            if !self.h.node(r).is_patch() {
+            // A cluster's light among its own children; a planar patch, or a cluster of one
+            // convex surface, sees nothing of itself.
+            if !self.h.node(r).is_patch() && !self.h.on_one_convex_surface(r, r) {
                 let kids: Vec<NodeId> = self.h.children(r).collect();
                 for &a in &kids {
                     for &b in &kids {
@@ -558,6 +564,9 @@ impl<'a> Solver<'a> {
                 return true;
             }
             return false;
+        }
+        if self.h.on_one_convex_surface(r, s) {
+            return old.is_some();
         }
         let (rn, sn) = (self.h.node(r).clone(), self.h.node(s).clone());
         let rho = self.rho(r);
