@@ -114,6 +114,76 @@ pub struct Cluster {
     pub hi: Vec3,
 }
 
+/// Bounding boxes (centre, half extent) of runs of [`RUN`] points, and of runs of [`RUN`]
+/// such boxes: for asking whether all the points lie behind a plane.
+struct Boxes {
+    runs: Vec<(DVec3, DVec3)>,
+    groups: Vec<(DVec3, DVec3)>,
+}
+
+/// Points a box of a surface's convexity test bounds, and boxes a group of them.
+const RUN: usize = 16;
+
+impl Boxes {
+    fn new(points: &[DVec3]) -> Self {
+        fn bound(boxes: impl Iterator<Item = (DVec3, DVec3)>) -> (DVec3, DVec3) {
+            let (lo, hi) = boxes.fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), b| {
+                (lo.min(b.0), hi.max(b.1))
+            });
+            ((lo + hi) / 2.0, (hi - lo) / 2.0)
+        }
+        let runs: Vec<_> = (points.chunks(RUN))
+            .map(|run| bound(run.iter().map(|&p| (p, p))))
+            .collect();
+        let groups = (runs.chunks(RUN))
+            .map(|group| bound(group.iter().map(|&(c, h)| (c - h, c + h))))
+            .collect();
+        Boxes { runs, groups }
+    }
+
+    /// Length of the diagonal of the points' bounding box.
+    fn diagonal(&self) -> f64 {
+        let (lo, hi) = (self.groups.iter()).fold(
+            (DVec3::INFINITY, DVec3::NEG_INFINITY),
+            |(lo, hi), &(c, h)| (lo.min(c - h), hi.max(c + h)),
+        );
+        if self.groups.is_empty() {
+            0.0
+        } else {
+            (hi - lo).length()
+        }
+    }
+
+    /// Whether every point has `n . p <= offset`; false too once `budget` boxes and points
+    /// have been looked at.
+    fn all_behind(&self, points: &[DVec3], n: DVec3, offset: f64, budget: &mut usize) -> bool {
+        let abs = n.abs();
+        let behind = |&(c, h): &(DVec3, DVec3)| n.dot(c) + abs.dot(h) <= offset;
+        for (g, group) in self.groups.iter().enumerate() {
+            if *budget == 0 {
+                return false;
+            }
+            *budget -= 1;
+            if behind(group) {
+                continue;
+            }
+            let runs = g * RUN..((g + 1) * RUN).min(self.runs.len());
+            *budget = budget.saturating_sub(runs.len());
+            for r in runs {
+                if behind(&self.runs[r]) {
+                    continue;
+                }
+                let run = &points[r * RUN..((r + 1) * RUN).min(points.len())];
+                *budget = budget.saturating_sub(run.len());
+                if run.iter().any(|p| n.dot(*p) > offset) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
 /// The node tree of a scene.
 #[derive(Clone, Debug)]
 pub struct Hierarchy {
@@ -146,8 +216,8 @@ pub const FLAT_COS: f32 = 0.9999;
 /// exchanges next to nothing.
 const CONVEX_MARGIN: f64 = 1e-5;
 
-/// Nodes a surface's convexity test may visit, per patch root of it: a sphere of 1,848
-/// triangles takes about 300.
+/// Boxes and points a surface's convexity test may look at, per patch root of it: a sphere
+/// of 1,848 triangles takes about 630.
 const CONVEX_VISITS: usize = 1024;
 
 /// Deepest subdivision of a display cell below its patch root.
@@ -245,40 +315,25 @@ impl Hierarchy {
 
     /// Which surfaces are convex: for each, whether every vertex of it lies on or behind
     /// the plane of every patch root of it, within [`CONVEX_MARGIN`] of its size. The
-    /// vertices are searched through the largest clusters that hold nothing but the
-    /// surface, skipping those wholly behind the plane; planes are tried spread over the
-    /// surface, so that one with something in front of it is met early. A surface whose
-    /// search takes more than [`CONVEX_VISITS`] nodes a root counts as not convex (a tilted
-    /// floor of many tiles, whose clusters' boxes all straddle each tile's plane).
+    /// vertices are kept in cluster order, so that runs of them lie near one another, in
+    /// boxes of [`RUN`] and boxes of those, and a box wholly behind a plane is passed over;
+    /// planes are tried spread over the surface, so that one with something in front of it
+    /// is met early. A surface whose test takes more than [`CONVEX_VISITS`] boxes and
+    /// points a root counts as not convex (a tilted floor of many tiles, whose boxes all
+    /// straddle each tile's plane).
     fn convex_surfaces(&self, count: usize) -> Vec<bool> {
-        let mut parts: Vec<Vec<NodeId>> = vec![Vec::new(); count];
-        let mut stack = Vec::from_iter((self.top != NO_NODE).then_some(self.top));
-        while let Some(id) = stack.pop() {
-            match self.surface(id) {
-                Some(s) => parts[s as usize].push(id),
-                None => stack.extend(self.children(id)),
-            }
+        let mut roots: Vec<Vec<NodeId>> = vec![Vec::new(); count];
+        for &r in &self.order {
+            roots[self.surface_of[self.nodes[r as usize].polygon as usize] as usize].push(r);
         }
-        let roots = |part: NodeId| {
-            let n = &self.nodes[part as usize];
-            match n.kind {
-                Kind::Patch => vec![part],
-                Kind::Cluster => {
-                    let r = &self.clusters[n.children as usize].roots;
-                    self.order[r.start as usize..r.end as usize].to_vec()
-                }
-            }
-        };
-        let mut stack = Vec::new();
-        parts
+        roots
             .iter()
-            .map(|parts| {
-                let roots: Vec<NodeId> = parts.iter().flat_map(|&p| roots(p)).collect();
-                let (lo, hi) = (roots.iter().flat_map(|&r| self.corners(r)))
-                    .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), c| {
-                        (lo.min(*c), hi.max(*c))
-                    });
-                let margin = CONVEX_MARGIN * (hi - lo).length() as f64;
+            .map(|roots| {
+                let points: Vec<DVec3> = (roots.iter())
+                    .flat_map(|&r| self.corners(r).iter().map(|c| c.as_dvec3()))
+                    .collect();
+                let boxes = Boxes::new(&points);
+                let margin = CONVEX_MARGIN * boxes.diagonal();
                 let mut budget = CONVEX_VISITS * roots.len();
                 let len = roots.len();
                 // A stride coprime with the count visits every root once, far apart.
@@ -290,31 +345,7 @@ impl Hierarchy {
                     let p = &self.nodes[roots[(k * stride) % len] as usize];
                     let n = p.normal.as_dvec3();
                     let offset = n.dot(p.corners[0].as_dvec3()) + margin;
-                    stack.clear();
-                    stack.extend_from_slice(parts);
-                    while let Some(id) = stack.pop() {
-                        if budget == 0 {
-                            return false;
-                        }
-                        budget -= 1;
-                        let node = &self.nodes[id as usize];
-                        if node.is_patch() {
-                            if self
-                                .corners(id)
-                                .iter()
-                                .any(|v| n.dot(v.as_dvec3()) > offset)
-                            {
-                                return false;
-                            }
-                            continue;
-                        }
-                        let c = &self.clusters[node.children as usize];
-                        let (centre, half) = ((c.lo + c.hi) / 2.0, (c.hi - c.lo) / 2.0);
-                        if n.dot(centre.as_dvec3()) + n.abs().dot(half.as_dvec3()) > offset {
-                            stack.extend(c.children);
-                        }
-                    }
-                    true
+                    boxes.all_behind(&points, n, offset, &mut budget)
                 })
             })
             .collect()
