@@ -213,7 +213,8 @@ pub const FLAT_COS: f32 = 0.9999;
 /// How far in front of a polygon's plane, relative to its surface's size, a vertex of the
 /// surface may lie and the surface still count as convex: f32 corners and normals are good
 /// to about 1e-7 of the coordinates, and a pair of points that faces by less than this
-/// exchanges next to nothing.
+/// exchanges next to nothing. (A small surface far from the origin may then fail the test
+/// from rounding alone: it is only not culled.)
 const CONVEX_MARGIN: f64 = 1e-5;
 
 /// Boxes and points a surface's convexity test may look at, per patch root of it: a sphere
@@ -322,33 +323,37 @@ impl Hierarchy {
     /// points a root counts as not convex (a tilted floor of many tiles, whose boxes all
     /// straddle each tile's plane).
     fn convex_surfaces(&self, count: usize) -> Vec<bool> {
-        let mut roots: Vec<Vec<NodeId>> = vec![Vec::new(); count];
-        for &r in &self.order {
-            roots[self.surface_of[self.nodes[r as usize].polygon as usize] as usize].push(r);
+        let surface = |r: &NodeId| self.surface_of[self.nodes[*r as usize].polygon as usize];
+        // A stable sort keeps each surface's roots in cluster order.
+        let mut by_surface = self.order.clone();
+        by_surface.sort_by_key(surface);
+        // A surface of one polygon is flat.
+        let mut convex = vec![true; count];
+        let mut points = Vec::new();
+        for roots in by_surface.chunk_by(|a, b| surface(a) == surface(b)) {
+            let len = roots.len();
+            if len == 1 {
+                continue;
+            }
+            points.clear();
+            points
+                .extend((roots.iter()).flat_map(|&r| self.corners(r).iter().map(|c| c.as_dvec3())));
+            let boxes = Boxes::new(&points);
+            let margin = CONVEX_MARGIN * boxes.diagonal();
+            let mut budget = CONVEX_VISITS * len;
+            // A stride coprime with the count visits every root once, far apart.
+            let mut stride = len * 5 / 8;
+            while gcd(stride, len) != 1 {
+                stride += 1;
+            }
+            convex[surface(&roots[0]) as usize] = (0..len).all(|k| {
+                let p = &self.nodes[roots[(k * stride) % len] as usize];
+                let n = p.normal.as_dvec3();
+                let offset = n.dot(p.corners[0].as_dvec3()) + margin;
+                boxes.all_behind(&points, n, offset, &mut budget)
+            });
         }
-        roots
-            .iter()
-            .map(|roots| {
-                let points: Vec<DVec3> = (roots.iter())
-                    .flat_map(|&r| self.corners(r).iter().map(|c| c.as_dvec3()))
-                    .collect();
-                let boxes = Boxes::new(&points);
-                let margin = CONVEX_MARGIN * boxes.diagonal();
-                let mut budget = CONVEX_VISITS * roots.len();
-                let len = roots.len();
-                // A stride coprime with the count visits every root once, far apart.
-                let mut stride = (len * 5 / 8).max(1);
-                while len > 1 && gcd(stride, len) != 1 {
-                    stride += 1;
-                }
-                (0..len).all(|k| {
-                    let p = &self.nodes[roots[(k * stride) % len] as usize];
-                    let n = p.normal.as_dvec3();
-                    let offset = n.dot(p.corners[0].as_dvec3()) + margin;
-                    boxes.all_behind(&points, n, offset, &mut budget)
-                })
-            })
-            .collect()
+        convex
     }
 
     /// The scene surface node `id` lies on, if all of it lies on one.

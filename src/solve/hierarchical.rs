@@ -30,9 +30,9 @@
 //!   other (two sides of a sphere) is dropped.
 //!
 //! Two parts of one convex surface (a sphere's) see nothing of each other, so they are
-//! never linked, and a cluster of one convex surface has no links among its parts: without
-//! this, their shadow rays would look for a pair of points facing each other, find none,
-//! and drop the link, at the cost of most of a room's cluster links.
+//! never linked, and a cluster of one convex surface has no links among its parts. (Their
+//! shadow rays would find no pair of points facing each other, and the link would be
+//! dropped all the same: in a room of spheres, after most of the cluster links' draws.)
 //!
 //! Where a solid stands on a polygon, the part of each patch under its footprint is left out:
 //! it counts in no area, and a receiver's shadow rays start on its open part only (from
