@@ -1155,6 +1155,47 @@ impl<'a> Solver<'a> {
         }
         e.with_imbalance()
     }
+
+    /// For each material, the share of the light its leaves send out at unit radiosity
+    /// that the links deliver to some receiver: `sum A H` over all leaves with `B = 1` on
+    /// the material's leaves and 0 on the others, over their `sum A`. In a closed scene
+    /// every ray from a surface arrives at another, so each share is one but for the links'
+    /// error and the light that a one-sided polygon's back takes in. (The escaped light of
+    /// [`Solver::energy`] is the same sum weighted by the solution's radiosity.) `NaN` for
+    /// a material on no leaf. The solver's state is as it was afterwards.
+    #[cfg(test)]
+    fn delivered(&mut self, links: &[Link], materials: usize) -> Vec<f64> {
+        let (b, total, from_clusters) = (
+            self.b.clone(),
+            self.total.clone(),
+            self.from_clusters.clone(),
+        );
+        let leaves: Vec<NodeId> = self.h.leaves().collect();
+        let top = self.h.top;
+        let shares = (0..materials as u32)
+            .map(|m| {
+                for &id in &leaves {
+                    let lit = self.h.node(id).material == m;
+                    self.b[id as usize] = [if lit { 1.0 } else { 0.0 }; 3];
+                }
+                self.pull(top, None);
+                self.gather(links);
+                self.gather_variation(links);
+                self.gather_slopes(links);
+                self.push(top, [0.0; 3], [Vec3::ZERO; 3], Lobe::default());
+                let (mut sent, mut received) = (0.0, 0.0);
+                for &id in &leaves {
+                    let a = self.visible[id as usize] as f64;
+                    sent += a * self.b[id as usize][0];
+                    received += a * self.total[id as usize][0];
+                }
+                received / sent
+            })
+            .collect();
+        (self.b, self.total, self.from_clusters) = (b, total, from_clusters);
+        self.pull(top, None);
+        shares
+    }
 }
 
 /// Solves a scene hierarchically.
@@ -1165,6 +1206,20 @@ pub fn solve(
     solver: &SolverSettings,
     progress: &Progress,
 ) -> Result<(HierarchicalSolution, SolveReport), SolveError> {
+    let (solution, report, ()) =
+        solve_then(scene, visibility, settings, solver, progress, |_, _| ())?;
+    Ok((solution, report))
+}
+
+/// [`solve`], calling `check` with the solver and its final links once it has converged.
+fn solve_then<T>(
+    scene: &Scene,
+    visibility: &Visibility,
+    settings: &HierarchicalSettings,
+    solver: &SolverSettings,
+    progress: &Progress,
+    check: impl FnOnce(&mut Solver, &[Link]) -> T,
+) -> Result<(HierarchicalSolution, SolveReport, T), SolveError> {
     let start = Instant::now();
     if !(solver.tolerance > 0.0 && solver.tolerance < 1.0) {
         return Err(SolveError::Settings(format!(
@@ -1234,6 +1289,7 @@ pub fn solve(
     )?;
     progress.finish(Stage::Solve);
     let energy = s.energy();
+    let checked = check(&mut s, &links);
 
     let mut link_start = vec![0u32; s.h.len() + 1];
     for l in &links {
@@ -1292,7 +1348,7 @@ pub fn solve(
         ray_offset: s.offset,
         report,
     };
-    Ok((solution, solve_report))
+    Ok((solution, solve_report, checked))
 }
 
 impl HierarchicalSolution {
@@ -1335,5 +1391,44 @@ impl HierarchicalSolution {
     /// Emitted exitance of a material, W/m^2.
     pub fn exitance(&self, material: u32) -> [f64; 3] {
         self.exitance[material as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::generate;
+
+    #[test]
+    fn the_light_of_every_material_arrives_somewhere_in_the_closed_room() {
+        let scene = generate::room(10_000);
+        let triangles = crate::pipeline::scene_triangles(&scene);
+        let visibility =
+            Visibility::new(&triangles, crate::visibility::Backend::Auto).expect("a ray caster");
+        let settings = HierarchicalSettings::default();
+        let (_, _, shares) = solve_then(
+            &scene,
+            &visibility,
+            &settings,
+            &SolverSettings::default(),
+            &Progress::none(),
+            |s, links| s.delivered(links, scene.materials.len()),
+        )
+        .expect("the room solves");
+        for (m, share) in scene.materials.iter().zip(&shares) {
+            // Measured, seed 1: walls and ceiling 0.983 (the ceiling behind the light
+            // panels sends its light into their black backs, 1.6 % of that material's
+            // area), floor 0.997, wood 0.978, light 1.000, the spheres' four paints 0.944
+            // to 0.976. A cluster tree that kept each sphere whole (split by the surface
+            // area heuristic) delivered 0.84 to 0.95 of the paints' light, most of it lost
+            // on the way to the walls through clusters that hold spheres and a table:
+            // drawing those clusters' shadow-ray ends by power rather than area recovered
+            // most of it on `room-100k`.
+            assert!(
+                (0.93..1.02).contains(share),
+                "{} delivers {share} of its light: {shares:?}",
+                m.name
+            );
+        }
     }
 }
