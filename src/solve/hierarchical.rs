@@ -1161,8 +1161,9 @@ impl<'a> Solver<'a> {
     /// the material's leaves and 0 on the others, over their `sum A`. In a closed scene
     /// every ray from a surface arrives at another, so each share is one but for the links'
     /// error and the light that a one-sided polygon's back takes in. (The escaped light of
-    /// [`Solver::energy`] is the same sum weighted by the solution's radiosity.) `NaN` for
-    /// a material on no leaf. The solver's state is as it was afterwards.
+    /// [`Solver::energy`] is the shortfall of the same sums at the solution's radiosity,
+    /// every material at once.) `NaN` for a material on no leaf. The solver's state is as
+    /// it was afterwards.
     #[cfg(test)]
     fn delivered(&mut self, links: &[Link], materials: usize) -> Vec<f64> {
         let (b, total, from_clusters) = (
@@ -1421,9 +1422,9 @@ mod tests {
             // area), floor 0.997, wood 0.978, light 1.000, the spheres' four paints 0.944
             // to 0.976. A cluster tree that kept each sphere whole (split by the surface
             // area heuristic) delivered 0.84 to 0.95 of the paints' light, most of it lost
-            // on the way to the walls through clusters that hold spheres and a table:
-            // drawing those clusters' shadow-ray ends by power rather than area recovered
-            // most of it on `room-100k`.
+            // on the way to the walls through clusters that hold spheres and a table,
+            // whose shadow rays leave mostly from the table: weighing each ray by the
+            // radiosity where it leaves brought that back to 0.91 to 0.99.
             assert!(
                 (0.93..1.02).contains(share),
                 "{} delivers {share} of its light: {shares:?}",
