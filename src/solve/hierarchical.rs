@@ -1072,15 +1072,20 @@ impl<'a> Solver<'a> {
         visible
     }
 
-    /// One Jacobi sweep, its leaves moved `extrapolate` times their change further; returns
-    /// the relative change of the leaves' radiosity.
-    fn sweep(&mut self, links: &[Link], extrapolate: f64) -> f64 {
+    /// The irradiance every patch takes in over `links` from the current radiosity
+    /// (`total`): the gather, its first-order terms, and the push.
+    fn irradiance(&mut self, links: &[Link]) {
         self.gather(links);
         self.gather_variation(links);
         self.gather_slopes(links);
-        let top = self.h.top;
-        self.push(top, [0.0; 3], [Vec3::ZERO; 3], Lobe::default());
-        let (change, value) = self.pull(top, Some(extrapolate));
+        self.push(self.h.top, [0.0; 3], [Vec3::ZERO; 3], Lobe::default());
+    }
+
+    /// One Jacobi sweep, its leaves moved `extrapolate` times their change further; returns
+    /// the relative change of the leaves' radiosity.
+    fn sweep(&mut self, links: &[Link], extrapolate: f64) -> f64 {
+        self.irradiance(links);
+        let (change, value) = self.pull(self.h.top, Some(extrapolate));
         if value > 0.0 {
             (change / value).sqrt()
         } else {
@@ -1165,7 +1170,7 @@ impl<'a> Solver<'a> {
     /// every material at once.) `NaN` for a material on no leaf. The solver's state is as
     /// it was afterwards.
     #[cfg(test)]
-    fn delivered(&mut self, links: &[Link], materials: usize) -> Vec<f64> {
+    fn delivered(&mut self, links: &[Link]) -> Vec<f64> {
         let (b, total, from_clusters) = (
             self.b.clone(),
             self.total.clone(),
@@ -1173,17 +1178,14 @@ impl<'a> Solver<'a> {
         );
         let leaves: Vec<NodeId> = self.h.leaves().collect();
         let top = self.h.top;
-        let shares = (0..materials as u32)
+        let shares = (0..self.reflectance.len() as u32)
             .map(|m| {
                 for &id in &leaves {
                     let lit = self.h.node(id).material == m;
                     self.b[id as usize] = [if lit { 1.0 } else { 0.0 }; 3];
                 }
                 self.pull(top, None);
-                self.gather(links);
-                self.gather_variation(links);
-                self.gather_slopes(links);
-                self.push(top, [0.0; 3], [Vec3::ZERO; 3], Lobe::default());
+                self.irradiance(links);
                 let (mut sent, mut received) = (0.0, 0.0);
                 for &id in &leaves {
                     let a = self.visible[id as usize] as f64;
@@ -1413,7 +1415,7 @@ mod tests {
             &settings,
             &SolverSettings::default(),
             &Progress::none(),
-            |s, links| s.delivered(links, scene.materials.len()),
+            |s, links| s.delivered(links),
         )
         .expect("the room solves");
         for (m, share) in scene.materials.iter().zip(&shares) {
