@@ -41,7 +41,7 @@ pub fn pieces(scene: &Scene) -> (Vec<(u32, Polygon)>, usize) {
     let mut cut = 0;
     for (index, polygon) in scene.polygons.iter().enumerate() {
         let found = footprints.by_polygon.get(&(index as u32));
-        let parts = found.and_then(|(frame, loops)| cut_polygon(scene, polygon, frame, loops));
+        let parts = found.and_then(|on| cut_polygon(scene, polygon, &on.frame, &on.loops));
         match parts {
             Some((parts, footprints)) => {
                 cut += footprints;
@@ -68,7 +68,107 @@ type ContactEdge = (DVec3, DVec3, DVec3);
 /// The footprints on each polygon large enough to receive one, kept to tell how much of any
 /// part of it they cover.
 pub struct Footprints {
-    by_polygon: HashMap<u32, (Frame, Vec<Vec<DVec2>>)>,
+    by_polygon: HashMap<u32, OnPolygon>,
+}
+
+/// The footprints on one polygon, in its plane, with a uniform grid over their bounding
+/// boxes: a point or a part is tested against the few footprints near it, not against
+/// all of them (a room's floor holds every leg of its furniture, a thousand at 1M
+/// triangles).
+struct OnPolygon {
+    frame: Frame,
+    loops: Vec<Vec<DVec2>>,
+    boxes: Vec<[DVec2; 2]>,
+    /// The grid's lower corner and cells per metre along each axis.
+    lo: DVec2,
+    scale: DVec2,
+    cells: [usize; 2],
+    /// The loops whose boxes meet cell `k` are `items[start[k]..start[k + 1]]`.
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl OnPolygon {
+    fn new(frame: Frame, loops: Vec<Vec<DVec2>>) -> OnPolygon {
+        let boxes: Vec<[DVec2; 2]> = (loops.iter())
+            .map(|l| {
+                l.iter()
+                    .fold([DVec2::MAX, DVec2::MIN], |[a, b], &p| [a.min(p), b.max(p)])
+            })
+            .collect();
+        let (lo, hi) = (boxes.iter()).fold((DVec2::MAX, DVec2::MIN), |(a, b), [l, h]| {
+            (a.min(*l), b.max(*h))
+        });
+        // About one footprint a cell.
+        let side = (loops.len() as f64).sqrt().ceil() as usize;
+        let cells = [side, side];
+        let scale = DVec2::splat(side as f64) / (hi - lo).max(DVec2::splat(1e-300));
+        let mut grid = OnPolygon {
+            frame,
+            loops,
+            boxes,
+            lo,
+            scale,
+            cells,
+            start: vec![0; side * side + 1],
+            items: Vec::new(),
+        };
+        let ranges: Vec<_> = (grid.boxes.iter())
+            .map(|&[a, b]| grid.range(a, b))
+            .collect();
+        for (x, y) in ranges.iter().flat_map(|r| r.clone()) {
+            grid.start[y * side + x + 1] += 1;
+        }
+        for k in 0..side * side {
+            grid.start[k + 1] += grid.start[k];
+        }
+        grid.items = vec![0; grid.start[side * side] as usize];
+        let mut fill = grid.start.clone();
+        for (i, r) in ranges.into_iter().enumerate() {
+            for (x, y) in r {
+                let slot = &mut fill[y * side + x];
+                grid.items[*slot as usize] = i as u32;
+                *slot += 1;
+            }
+        }
+        grid
+    }
+
+    /// The cells a box from `a` to `b` meets, clamped to the grid.
+    fn range(&self, a: DVec2, b: DVec2) -> impl Iterator<Item = (usize, usize)> + Clone {
+        let cell = |p: DVec2, k: usize| {
+            let t = ((p[k] - self.lo[k]) * self.scale[k]).floor();
+            t.clamp(0.0, (self.cells[k] - 1) as f64) as usize
+        };
+        let (x0, x1, y0, y1) = (cell(a, 0), cell(b, 0), cell(a, 1), cell(b, 1));
+        (y0..=y1).flat_map(move |y| (x0..=x1).map(move |x| (x, y)))
+    }
+
+    /// The loops whose boxes meet the cell of point `p` (the nearest cell, outside the
+    /// grid).
+    fn cell(&self, p: DVec2) -> &[u32] {
+        let (x, y) = self.range(p, p).next().unwrap_or_default();
+        let k = y * self.cells[0] + x;
+        &self.items[self.start[k] as usize..self.start[k + 1] as usize]
+    }
+
+    /// The loops whose boxes meet the box from `a` to `b`, each once.
+    fn near(&self, a: DVec2, b: DVec2) -> Vec<u32> {
+        let mut found: Vec<u32> = (self.range(a, b))
+            .flat_map(|(x, y)| {
+                let k = y * self.cells[0] + x;
+                self.items[self.start[k] as usize..self.start[k + 1] as usize].iter()
+            })
+            .copied()
+            .filter(|&i| {
+                let [l, h] = self.boxes[i as usize];
+                l.x <= b.x && l.y <= b.y && a.x <= h.x && a.y <= h.y
+            })
+            .collect();
+        found.sort_unstable();
+        found.dedup();
+        found
+    }
 }
 
 impl Footprints {
@@ -82,7 +182,7 @@ impl Footprints {
             .filter_map(|(p, edges)| {
                 let frame = Frame::of(&scene.polygons[p as usize]);
                 let loops = loops(&frame, &edges, eps);
-                (!loops.is_empty()).then_some((p, (frame, loops)))
+                (!loops.is_empty()).then(|| (p, OnPolygon::new(frame, loops)))
             })
             .collect();
         Footprints { by_polygon }
@@ -90,30 +190,34 @@ impl Footprints {
 
     /// Number of footprints found.
     pub fn count(&self) -> usize {
-        self.by_polygon.values().map(|(_, l)| l.len()).sum()
+        self.by_polygon.values().map(|f| f.loops.len()).sum()
     }
 
     /// Whether a footprint on input polygon `polygon` covers the point `x` of its plane.
     pub fn covers(&self, polygon: u32, x: DVec3) -> bool {
-        let Some((frame, loops)) = self.by_polygon.get(&polygon) else {
+        let Some(on) = self.by_polygon.get(&polygon) else {
             return false;
         };
-        let p = frame.to_plane(x);
-        // Each loop is convex and counter-clockwise.
-        loops
-            .iter()
-            .any(|f| (0..f.len()).all(|i| (f[(i + 1) % f.len()] - f[i]).perp_dot(p - f[i]) >= 0.0))
+        let p = on.frame.to_plane(x);
+        // One cell holds every loop that may cover the point; each loop is convex and
+        // counter-clockwise.
+        (on.cell(p).iter()).any(|&i| {
+            let ([l, h], f) = (on.boxes[i as usize], &on.loops[i as usize]);
+            l.cmple(p).all()
+                && p.cmple(h).all()
+                && (0..f.len()).all(|i| (f[(i + 1) % f.len()] - f[i]).perp_dot(p - f[i]) >= 0.0)
+        })
     }
 
     /// The fraction of the convex polygon `corners`, lying on input polygon `polygon`, that
     /// footprints cover (footprints do not overlap).
     pub fn covered(&self, polygon: u32, corners: &[Vec3]) -> f64 {
-        let Some((frame, loops)) = self.by_polygon.get(&polygon) else {
+        let Some(on) = self.by_polygon.get(&polygon) else {
             return 0.0;
         };
         let mut outline: Vec<DVec2> = corners
             .iter()
-            .map(|c| frame.to_plane(c.as_dvec3()))
+            .map(|c| on.frame.to_plane(c.as_dvec3()))
             .collect();
         let mut whole = area(&outline);
         if whole < 0.0 {
@@ -123,9 +227,10 @@ impl Footprints {
         if whole == 0.0 {
             return 0.0;
         }
-        let covered: f64 = loops
-            .iter()
-            .map(|f| area(&intersection(&outline, f)).max(0.0))
+        let (a, b) =
+            (outline.iter()).fold((DVec2::MAX, DVec2::MIN), |(a, b), &p| (a.min(p), b.max(p)));
+        let covered: f64 = (on.near(a, b).into_iter())
+            .map(|i| area(&intersection(&outline, &on.loops[i as usize])).max(0.0))
             .sum();
         (covered / whole).clamp(0.0, 1.0)
     }
@@ -588,5 +693,61 @@ mod tests {
         let grid = inside as f64 * (step.x * step.z) as f64;
         assert!((grid - total).abs() < 0.01 * total, "{grid} vs {total}");
         assert!(found.covers(floor, Vec3::new(cx + 0.005, lo.y, cz + 0.005).as_dvec3()));
+    }
+
+    #[test]
+    fn the_grid_finds_what_testing_every_footprint_finds() {
+        let scene = crate::scene::generate::room(100_000);
+        // Receivers as the hierarchical solver searches them: a 10 cm patch's four.
+        let found = Footprints::find(&scene, 0.04);
+        let (&polygon, on) = (found.by_polygon.iter())
+            .max_by_key(|(_, on)| on.loops.len())
+            .unwrap();
+        assert!(on.loops.len() >= 32, "{} footprints", on.loops.len());
+        let inside = |f: &[DVec2], p: DVec2| {
+            (0..f.len()).all(|i| (f[(i + 1) % f.len()] - f[i]).perp_dot(p - f[i]) >= 0.0)
+        };
+        let (lo, hi) = (on.boxes.iter()).fold((DVec2::MAX, DVec2::MIN), |(a, b), [l, h]| {
+            (a.min(*l), b.max(*h))
+        });
+        // A little beyond the footprints' extent too, where the grid clamps.
+        let (lo, hi) = (lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo));
+        let mut rng = crate::form_factor::sample::Rng::for_pair(3, 0, 0);
+        let (mut hits, mut parts) = (0, 0.0);
+        for _ in 0..5_000 {
+            let p = lo + (hi - lo) * DVec2::new(rng.next_f64(), rng.next_f64());
+            let every = on.loops.iter().any(|f| inside(f, p));
+            assert_eq!(found.covers(polygon, on.frame.to_space(p)), every, "{p}");
+            hits += every as usize;
+            // A square part about the point, a tenth of the extent across.
+            let d = 0.05 * (hi - lo);
+            let square = [
+                p - d,
+                DVec2::new(p.x + d.x, p.y - d.y),
+                p + d,
+                DVec2::new(p.x - d.x, p.y + d.y),
+            ];
+            let corners: Vec<Vec3> = square
+                .iter()
+                .map(|&q| on.frame.to_space(q).as_vec3())
+                .collect();
+            let outline: Vec<DVec2> = corners
+                .iter()
+                .map(|c| on.frame.to_plane(c.as_dvec3()))
+                .collect();
+            let every: f64 = (on.loops.iter())
+                .map(|f| area(&intersection(&outline, f)).max(0.0))
+                .sum::<f64>()
+                / area(&outline);
+            let got = found.covered(polygon, &corners);
+            assert!(
+                (got - every.clamp(0.0, 1.0)).abs() < 1e-12,
+                "{got} vs {every}"
+            );
+            parts += got;
+        }
+        // Both answers are exercised: points in and out, parts partly covered.
+        assert!(hits > 20 && hits < 4_980, "{hits}");
+        assert!(parts > 2.0, "{parts}");
     }
 }
