@@ -166,10 +166,7 @@ fn no_link_joins_two_parts_of_a_convex_sphere() {
         if n.is_patch() {
             n.material == grey
         } else {
-            let roots = h.clusters[n.children as usize].roots.clone();
-            roots
-                .map(|k| h.order[k as usize])
-                .all(|r| h.node(r).material == grey)
+            (h.clusters[n.children as usize].roots.clone()).all(|r| h.node(r).material == grey)
         }
     };
     let inside = (solution.links.iter())

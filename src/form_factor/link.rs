@@ -417,7 +417,7 @@ pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) 
         // The last root whose running area starts at or below the target.
         let slice = &h.area_prefix[roots.start as usize + 1..roots.end as usize];
         let k = roots.start as usize + slice.partition_point(|&a| a <= target);
-        n = h.node(h.order[k.min(roots.end as usize - 1)]);
+        n = h.node(k.min(roots.end as usize - 1) as NodeId);
     }
     let (c, len) = n.corners_f64();
     let p = sample::map_to_element(&c[..len], rng.next_f64(), rng.next_f64());
@@ -677,7 +677,7 @@ mod tests {
         faces.push(("source", source));
         let (scene, h, rays) = faces_with_rays(faces);
         let footprints = Footprints::find(&scene, 0.0);
-        let (floor, source) = (h.roots_of(0).start, h.roots_of(6).start);
+        let (floor, source) = (h.roots_of(0)[0], h.roots_of(6)[0]);
         let covered = footprints.covered(0, &h.node(floor).corners[..h.node(floor).len as usize]);
         assert!((covered - 0.8).abs() < 1e-6, "{covered}");
         let open = |x: DVec3| !footprints.covers(0, x);
@@ -726,7 +726,7 @@ mod tests {
         let faces = [("floor", floor), ("patch", patch), ("wall", wall)];
         let (_, h, rays) =
             faces_with_rays(faces.map(|(name, quad)| (name, quad.to_vec())).to_vec());
-        let (source, receiver) = (h.roots_of(0).start, h.roots_of(1).start);
+        let (source, receiver) = (h.roots_of(0)[0], h.roots_of(1)[0]);
         let shadow = ShadowRays {
             caster: &rays,
             offset: 1e-6,
@@ -784,7 +784,7 @@ mod tests {
         );
         let scene = b.build().unwrap();
         let h = Hierarchy::new(&scene);
-        let (floor, face) = (1, 2);
+        let (floor, face) = (h.roots_of(1)[0], h.roots_of(2)[0]);
         assert!(h.node(face).normal.x > 0.99 && h.node(floor).normal.z > 0.99);
         let e = patch_estimate(&h, floor, face);
         assert!(e.factor < 2e-3, "{}", e.factor);
@@ -886,9 +886,8 @@ mod tests {
         assert!(rn.normal.dot(Vec3::new(-1.0, 0.0, -1.0).normalize()) > 0.999);
         // Exact: the tiles' point-to-polygon factors at the panel tile's centre.
         let c = &h.clusters[h.node(corner).children as usize];
-        let exact: f64 = h.order[c.roots.start as usize..c.roots.end as usize]
-            .iter()
-            .map(|&k| {
+        let exact: f64 = (c.roots.clone())
+            .map(|k| {
                 let (kc, kl) = h.node(k).corners_f64();
                 let (x, n) = (rn.centre.as_dvec3(), rn.normal.as_dvec3());
                 kernel::point_to_polygon(x, n, &kc[..kl], h.node(k).normal.as_dvec3())
@@ -926,7 +925,7 @@ mod tests {
             Vec3::new(2.0, 1.0, 0.5),
             Vec3::new(2.0, 0.0, 0.5),
         ]);
-        let (floor, source) = (0, 1);
+        let (floor, source) = (h.roots_of(0)[0], h.roots_of(1)[0]);
         assert_eq!(
             receiver_slope(&h, floor, source),
             None,
@@ -963,7 +962,7 @@ mod tests {
             Vec3::new(0.0, 1.0, 1.0),
             Vec3::new(0.0, 0.0, 1.0),
         ]);
-        let (floor, wall) = (0, 1);
+        let (floor, wall) = (h.roots_of(0)[0], h.roots_of(1)[0]);
         assert!(h.node(floor).normal.z > 0.99 && h.node(wall).normal.x > 0.99);
         let whole = patch_estimate(&h, floor, wall).factor;
         let first = h.subdivide(wall);
@@ -1001,7 +1000,7 @@ mod tests {
         );
         let scene = b.build().unwrap();
         let mut h = Hierarchy::new(&scene);
-        let (floor, source) = (0, 1);
+        let (floor, source) = (h.roots_of(0)[0], h.roots_of(1)[0]);
         assert!(h.node(floor).normal.z > 0.99 && h.node(source).normal.z < -0.99);
         let first = h.subdivide(source);
         let leaves: Vec<NodeId> = (first..first + 4)

@@ -18,8 +18,9 @@
 //! sphere, of one wall) exchange no light, `F = 0`, since a point sees nothing behind its
 //! own plane; [`Hierarchy::on_one_convex_surface`] says so of two nodes.
 //!
-//! Patch roots are numbered first, clusters next, subdivisions after, so a patch root's id
-//! is its index in [`Hierarchy::roots_of`] order.
+//! Patch roots are numbered first, in cluster order (the roots below a cluster are a range of
+//! ids, so that they lie together in memory for the draws and sweeps that visit them
+//! together), clusters next, subdivisions after.
 
 use crate::form_factor::sample::gcd;
 use crate::scene::{MaterialId, Scene, SurfaceId};
@@ -97,7 +98,7 @@ impl Node {
 pub struct Cluster {
     /// The two children (patch roots or clusters).
     pub children: [NodeId; 2],
-    /// The patch roots below, as a range of [`Hierarchy::order`].
+    /// The patch roots below, a range of ids.
     pub roots: Range<u32>,
     /// Area projected along +x, -x, +y, -y, +z, -z, m^2.
     pub projected: [f32; 6],
@@ -193,12 +194,12 @@ pub struct Hierarchy {
     pub clusters: Vec<Cluster>,
     /// The top node.
     pub top: NodeId,
-    /// Patch roots in cluster order: every cluster's roots are contiguous here.
-    pub order: Vec<NodeId>,
-    /// Running area of `order`, for area-weighted sampling of a cluster's surfaces.
+    /// Running area of the patch roots, in id order, for area-weighted sampling of a
+    /// cluster's surfaces: root `k` spans `area_prefix[k]..area_prefix[k + 1]`.
     pub area_prefix: Vec<f64>,
-    /// Patch roots of each input polygon: `root_start[p]..root_start[p + 1]`.
+    /// Patch roots of each input polygon: `polygon_roots[root_start[p]..root_start[p + 1]]`.
     root_start: Vec<u32>,
+    polygon_roots: Vec<NodeId>,
     /// Surface of each input polygon.
     surface_of: Vec<SurfaceId>,
     /// Whether each of the scene's surfaces is convex: every vertex of it on or behind the
@@ -292,26 +293,51 @@ impl Hierarchy {
             nodes,
             clusters: Vec::new(),
             top: NO_NODE,
-            order: Vec::new(),
+            polygon_roots: Vec::new(),
             area_prefix: Vec::new(),
             root_start,
             surface_of: scene.polygons.iter().map(|p| p.surface).collect(),
             convex: Vec::new(),
         };
-        let mut order: Vec<NodeId> = (0..h.nodes.len() as u32).collect();
+        let roots = h.nodes.len();
+        let mut order: Vec<NodeId> = (0..roots as u32).collect();
         if !order.is_empty() {
-            let count = order.len();
-            h.top = h.build_clusters(scene, &mut order, 0, count);
+            h.top = h.build_clusters(scene, &mut order, 0, roots);
         }
+        h.renumber_roots(&order);
         let mut sum = 0.0;
         h.area_prefix.push(0.0);
-        for &r in &order {
-            sum += h.nodes[r as usize].area as f64;
+        for n in &h.nodes[..roots] {
+            sum += n.area as f64;
             h.area_prefix.push(sum);
         }
-        h.order = order;
         h.convex = h.convex_surfaces(scene.surfaces.len());
         h
+    }
+
+    /// Renumbers the patch roots so that root `order[k]` becomes root `k`.
+    fn renumber_roots(&mut self, order: &[NodeId]) {
+        let roots = order.len();
+        let mut new_id = vec![0; roots];
+        for (k, &old) in order.iter().enumerate() {
+            new_id[old as usize] = k as NodeId;
+        }
+        let moved: Vec<Node> = (order.iter())
+            .map(|&old| self.nodes[old as usize].clone())
+            .collect();
+        self.nodes[..roots].clone_from_slice(&moved);
+        let renamed = |id: NodeId| {
+            if (id as usize) < roots {
+                new_id[id as usize]
+            } else {
+                id
+            }
+        };
+        for c in &mut self.clusters {
+            c.children = c.children.map(renamed);
+        }
+        self.top = renamed(self.top);
+        self.polygon_roots = new_id;
     }
 
     /// Which surfaces are convex: for each, whether every vertex of it lies on or behind
@@ -325,7 +351,7 @@ impl Hierarchy {
     fn convex_surfaces(&self, count: usize) -> Vec<bool> {
         let surface = |r: &NodeId| self.surface_of[self.nodes[*r as usize].polygon as usize];
         // A stable sort keeps each surface's roots in cluster order.
-        let mut by_surface = self.order.clone();
+        let mut by_surface: Vec<NodeId> = (0..self.root_count() as NodeId).collect();
         by_surface.sort_by_key(surface);
         // A surface of one polygon is flat.
         let mut convex = vec![true; count];
@@ -562,13 +588,14 @@ impl Hierarchy {
     }
 
     /// Patch roots of input polygon `p`.
-    pub fn roots_of(&self, p: u32) -> Range<u32> {
-        self.root_start[p as usize]..self.root_start[p as usize + 1]
+    pub fn roots_of(&self, p: u32) -> &[NodeId] {
+        &self.polygon_roots
+            [self.root_start[p as usize] as usize..self.root_start[p as usize + 1] as usize]
     }
 
     /// Number of patch roots.
     pub fn root_count(&self) -> usize {
-        self.order.len()
+        self.polygon_roots.len()
     }
 
     /// Splits an unsplit patch into four; returns the first child.
@@ -594,7 +621,7 @@ impl Hierarchy {
             ids.map(|id| (id, self.inside_margin(id, x)))
                 .max_by(|a, b| a.1.total_cmp(&b.1))
         };
-        let (mut id, margin) = best(&mut self.roots_of(p))?;
+        let (mut id, margin) = best(&mut self.roots_of(p).iter().copied())?;
         // Points a little outside (rounding) still belong to the nearest root.
         let node = &self.nodes[id as usize];
         if margin < -1e-3 * node.radius.max(1e-9) {
@@ -689,7 +716,7 @@ impl Hierarchy {
     pub fn bytes(&self) -> u64 {
         (self.nodes.capacity() * std::mem::size_of::<Node>()
             + self.clusters.capacity() * std::mem::size_of::<Cluster>()
-            + self.order.capacity() * 4
+            + self.polygon_roots.capacity() * 4
             + self.area_prefix.capacity() * 8
             + self.surface_of.capacity() * 4
             + self.convex.capacity()) as u64
@@ -733,9 +760,24 @@ mod tests {
         assert!((top.area as f64 - scene.total_area()).abs() < 1e-4 * scene.total_area());
         let c = &h.clusters[top.children as usize];
         assert_eq!(c.roots, 0..h.root_count() as u32);
-        let mut sorted = h.order.clone();
+        // The polygons' roots are the ids 0..R, each once, and every cluster's roots are
+        // its two children's, one range after the other.
+        let mut sorted: Vec<NodeId> = (0..scene.polygons.len() as u32)
+            .flat_map(|p| h.roots_of(p).to_vec())
+            .collect();
         sorted.sort();
         assert_eq!(sorted, (0..h.root_count() as u32).collect::<Vec<_>>());
+        let below = |id: NodeId| match h.node(id).kind {
+            Kind::Patch => id..id + 1,
+            Kind::Cluster => h.clusters[h.node(id).children as usize].roots.clone(),
+        };
+        for c in &h.clusters {
+            let [a, b] = c.children.map(below);
+            assert_eq!(
+                (a.start, a.end, b.end),
+                (c.roots.start, b.start, c.roots.end)
+            );
+        }
         // Projected areas: the red and green walls face each other, and the blocks' sides
         // cancel, so as much area faces +x as -x.
         assert!((c.projected[0] - c.projected[1]).abs() < 0.05 * c.projected[0]);
@@ -846,10 +888,7 @@ mod tests {
         let h = Hierarchy::new(&scene);
         let mut flat = 0;
         for c in &h.clusters {
-            let normals: Vec<Vec3> = h.order[c.roots.start as usize..c.roots.end as usize]
-                .iter()
-                .map(|&k| h.node(k).normal)
-                .collect();
+            let normals: Vec<Vec3> = c.roots.clone().map(|k| h.node(k).normal).collect();
             let shared = normals.iter().all(|n| n.dot(normals[0]) >= FLAT_COS);
             assert_eq!(c.normal.is_some(), shared, "{normals:?}");
             if let Some(n) = c.normal {
