@@ -9,10 +9,10 @@
 //! kernel for patch sources (closed form, or a Gauss rule where the source is far), the
 //! point formula for cluster sources, and
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
-//! visible cast their shadow rays again from `x`, and so does every patch source that would
-//! bring a tenth of the leaf's irradiance unoccluded, whatever its link found, unless
-//! nothing meets the shaft between `x` and it; then with ten times the rays (twice for a
-//! hundredth). The four links to a split source's
+//! visible cast shadow rays again from `x`, in proportion to the share `s` of the leaf's
+//! irradiance the source would bring unoccluded (`ceil(n s / 0.01)` of them, from 1 to
+//! `2n`, `n` the link's), and every patch source with `s > 0.1` casts `10n`, whatever its
+//! link found, unless nothing meets the shaft between `x` and it. The four links to a split source's
 //! children are taken as one link to the source where it is far (beyond three radii),
 //! seen with the radiosity of the parts they see. A patch source split below the level it is
 //! taken at adds how its radiosity varies about its mean `B_S`, to first order: far from
@@ -38,10 +38,15 @@ const NEAR: f64 = 3.0;
 /// children.
 const NEAREST: f64 = 1.5;
 
-/// A source that would bring more than this share of its point's leaf's irradiance
-/// unoccluded casts its shadow rays again from the point, [`PENUMBRA_RAYS`] times the
-/// usual, whatever its link found, unless the shaft to it is clear; one that would bring
-/// more than [`SOME`] of it, and is partly visible, [`MORE_RAYS`] times.
+/// A source that would bring more than [`MUCH`] of its point's leaf's irradiance unoccluded
+/// casts its shadow rays again from the point, [`PENUMBRA_RAYS`] times the usual, whatever
+/// its link found, unless the shaft to it is clear. A partly visible one casts rays in
+/// proportion to that share, the usual number at [`SOME`], at least one and at most
+/// [`MORE_RAYS`] times the usual: the variance of a sum of estimates, each weighted by its
+/// share, for a given number of rays is least with the rays in proportion to the weights
+/// (where each ray's own variance is alike).
+/// `room-10k`, three seeds: 35 % fewer display rays for 0.3 % more error against a tight
+/// solution; Cornell box, six seeds: 0.94 % to 0.95 % probe error.
 const MUCH: f64 = 0.1;
 const SOME: f64 = 0.01;
 
@@ -273,18 +278,17 @@ impl Gather<'_> {
             1.0
         } else if (share > MUCH || (v > 0.0 && v < 1.0)) && self.shadow_rays > 0 {
             let rays = if share > MUCH {
-                PENUMBRA_RAYS
-            } else if share > SOME {
-                MORE_RAYS
+                PENUMBRA_RAYS * self.shadow_rays
             } else {
-                1
+                let proportional = (self.shadow_rays as f64 * share / SOME).ceil() as usize;
+                proportional.clamp(1, MORE_RAYS * self.shadow_rays)
             };
             let shot = shoot(
                 self.visibility,
                 self.offset,
                 (point.x, point.normal),
                 (corners, normal),
-                rays * self.shadow_rays,
+                rays,
                 self.rng,
                 &mut self.targets,
             );

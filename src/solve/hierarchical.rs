@@ -1252,14 +1252,21 @@ fn solve_then<T>(
     let coarse = solver.tolerance.max(1e-3);
     let mut passes = 1;
     loop {
-        iterations += s.solve(&links, coarse, solver.max_iterations, &mut history)?;
+        let sweeps = s.solve(&links, coarse, solver.max_iterations, &mut history)?;
+        iterations += sweeps;
         progress.advance(Stage::Solve, passes as u64);
         let t = Instant::now();
         let (next, changes) = s.refine(links);
         links = next;
         s.mark_buried(&links);
         refine_seconds += t.elapsed().as_secs_f64();
-        tracing::debug!(pass = passes, links = links.len(), changes, "refined");
+        tracing::debug!(
+            pass = passes,
+            sweeps,
+            links = links.len(),
+            changes,
+            "refined"
+        );
         if changes as f64 <= SETTLED * links.len() as f64 {
             s.finish_visibility(&mut links);
             break;
