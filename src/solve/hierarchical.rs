@@ -84,8 +84,8 @@ const VISIBILITY_SLOPE_RAYS: usize = 16;
 
 /// Shadow rays, in multiples of the usual, for patch links that carry more than the link
 /// tolerance allows, and for those that carry more than a tenth of it (see
-/// [`Solver::ray_scale`]); the display takes the second for the partly visible sources
-/// that bring a point a hundredth of its light.
+/// [`Solver::ray_scale`]); the display takes the second as the most for a partly visible
+/// source that brings a point little of its light.
 const MANY_RAYS: usize = 5;
 pub(crate) const MORE_RAYS: usize = 2;
 
