@@ -90,15 +90,8 @@ struct OnPolygon {
 
 impl OnPolygon {
     fn new(frame: Frame, loops: Vec<Vec<DVec2>>) -> OnPolygon {
-        let boxes: Vec<[DVec2; 2]> = (loops.iter())
-            .map(|l| {
-                l.iter()
-                    .fold([DVec2::MAX, DVec2::MIN], |[a, b], &p| [a.min(p), b.max(p)])
-            })
-            .collect();
-        let (lo, hi) = (boxes.iter()).fold((DVec2::MAX, DVec2::MIN), |(a, b), [l, h]| {
-            (a.min(*l), b.max(*h))
-        });
+        let boxes: Vec<[DVec2; 2]> = loops.iter().map(|l| bounds(l.iter().copied())).collect();
+        let [lo, hi] = bounds(boxes.iter().flatten().copied());
         // About one footprint a cell.
         let side = (loops.len() as f64).sqrt().ceil() as usize;
         let cells = [side, side];
@@ -199,13 +192,10 @@ impl Footprints {
             return false;
         };
         let p = on.frame.to_plane(x);
-        // One cell holds every loop that may cover the point; each loop is convex and
-        // counter-clockwise.
+        // One cell holds every loop that may cover the point.
         (on.cell(p).iter()).any(|&i| {
             let ([l, h], f) = (on.boxes[i as usize], &on.loops[i as usize]);
-            l.cmple(p).all()
-                && p.cmple(h).all()
-                && (0..f.len()).all(|i| (f[(i + 1) % f.len()] - f[i]).perp_dot(p - f[i]) >= 0.0)
+            l.cmple(p).all() && p.cmple(h).all() && inside_convex(f, p)
         })
     }
 
@@ -227,8 +217,7 @@ impl Footprints {
         if whole == 0.0 {
             return 0.0;
         }
-        let (a, b) =
-            (outline.iter()).fold((DVec2::MAX, DVec2::MIN), |(a, b), &p| (a.min(p), b.max(p)));
+        let [a, b] = bounds(outline.iter().copied());
         let covered: f64 = (on.near(a, b).into_iter())
             .map(|i| area(&intersection(&outline, &on.loops[i as usize])).max(0.0))
             .sum();
@@ -459,6 +448,16 @@ fn loops(frame: &Frame, edges: &[ContactEdge], eps: f64) -> Vec<Vec<DVec2>> {
 }
 
 /// The signed area of a plane polygon (positive counter-clockwise).
+/// The lower and upper corners of the box about `points`.
+fn bounds(points: impl IntoIterator<Item = DVec2>) -> [DVec2; 2] {
+    (points.into_iter()).fold([DVec2::MAX, DVec2::MIN], |[a, b], p| [a.min(p), b.max(p)])
+}
+
+/// Whether `p` lies in the convex counter-clockwise polygon `f`.
+fn inside_convex(f: &[DVec2], p: DVec2) -> bool {
+    (0..f.len()).all(|i| (f[(i + 1) % f.len()] - f[i]).perp_dot(p - f[i]) >= 0.0)
+}
+
 fn area(p: &[DVec2]) -> f64 {
     let n = p.len();
     0.5 * (0..n).map(|i| p[i].perp_dot(p[(i + 1) % n])).sum::<f64>()
@@ -704,19 +703,14 @@ mod tests {
             .max_by_key(|(_, on)| on.loops.len())
             .unwrap();
         assert!(on.loops.len() >= 32, "{} footprints", on.loops.len());
-        let inside = |f: &[DVec2], p: DVec2| {
-            (0..f.len()).all(|i| (f[(i + 1) % f.len()] - f[i]).perp_dot(p - f[i]) >= 0.0)
-        };
-        let (lo, hi) = (on.boxes.iter()).fold((DVec2::MAX, DVec2::MIN), |(a, b), [l, h]| {
-            (a.min(*l), b.max(*h))
-        });
+        let [lo, hi] = bounds(on.boxes.iter().flatten().copied());
         // A little beyond the footprints' extent too, where the grid clamps.
         let (lo, hi) = (lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo));
         let mut rng = crate::form_factor::sample::Rng::for_pair(3, 0, 0);
         let (mut hits, mut parts) = (0, 0.0);
         for _ in 0..5_000 {
             let p = lo + (hi - lo) * DVec2::new(rng.next_f64(), rng.next_f64());
-            let every = on.loops.iter().any(|f| inside(f, p));
+            let every = on.loops.iter().any(|f| inside_convex(f, p));
             assert_eq!(found.covers(polygon, on.frame.to_space(p)), every, "{p}");
             hits += every as usize;
             // A square part about the point, a tenth of the extent across.
