@@ -11,8 +11,9 @@
 //! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
 //! visible cast shadow rays again from `x`, in proportion to the share `s` of the leaf's
 //! irradiance the source would bring unoccluded (`ceil(n s / 0.01)` of them, from 1 to
-//! `2n`, `n` the link's), and every patch source with `s > 0.1` casts `10n`, whatever its
-//! link found, unless nothing meets the shaft between `x` and it. The four links to a split source's
+//! `2n`, `n` the link's; none below `s = 0.001`, where the link's visibility serves), and
+//! every patch source with `s > 0.1` casts `10n`, whatever its link found, unless nothing
+//! meets the shaft between `x` and it. The four links to a split source's
 //! children are taken as one link to the source where it is far (beyond three radii),
 //! seen with the radiosity of the parts they see. A patch source split below the level it is
 //! taken at adds how its radiosity varies about its mean `B_S`, to first order: far from
@@ -49,6 +50,14 @@ const NEAREST: f64 = 1.5;
 /// solution; Cornell box, six seeds: 0.94 % to 0.95 % probe error.
 const MUCH: f64 = 0.1;
 const SOME: f64 = 0.01;
+
+/// A partly visible source that would bring less than this share of its point's leaf's
+/// irradiance takes its link's visibility, casting nothing (a tenth of [`SOME`], where it
+/// would cast its link's number of rays). A point has about twenty such sources
+/// (`room-100k`), and one ray each was a tenth of the display's rays for no measurable gain
+/// (`room-10k`, three seeds, against a tight solution: 3.393 % to 3.396 % mean error;
+/// Cornell box, six seeds: 0.949 % either way). At 2.5e-3 the error grew by 0.7 %.
+const LITTLE: f64 = 1e-3;
 
 /// Shadow rays, in multiples of the usual, from a point to a source that brings it much
 /// light and whose shaft holds something: the point is then most likely in its penumbra,
@@ -276,7 +285,8 @@ impl Gather<'_> {
         {
             // Most sources that bring much are in full view: their rays would all arrive.
             1.0
-        } else if (share > MUCH || (v > 0.0 && v < 1.0)) && self.shadow_rays > 0 {
+        } else if (share > MUCH || (v > 0.0 && v < 1.0 && share >= LITTLE)) && self.shadow_rays > 0
+        {
             let rays = if share > MUCH {
                 PENUMBRA_RAYS * self.shadow_rays
             } else {
