@@ -208,6 +208,11 @@ impl Gather<'_> {
         let [a, b, c, d, ..] = links else {
             return None;
         };
+        // Siblings are numbered in a row: most links fail this before any node is read
+        // (each a cache miss).
+        if [b, c, d].iter().zip(1..).any(|(l, i)| l.source != a.source + i) {
+            return None;
+        }
         let parent = h.node(a.source).parent;
         if parent == NO_NODE || !h.node(parent).is_patch() {
             return None;
