@@ -242,8 +242,8 @@ struct Solver<'a> {
     total: Vec<[f64; 3]>,
     /// Per patch root: the part of `total` that came through clusters.
     from_clusters: Vec<[f64; 3]>,
-    /// Per node: centre and cluster slot ([`NO_NODE`] for patches), what the gather reads.
-    places: Vec<(Vec3, u32)>,
+    /// Per node: what the gather reads of it.
+    places: Vec<Place>,
     /// Per node: area that sees the scene, m^2 (0 for leaves buried under an object
     /// standing on their surface), the weight of the pull.
     visible: Vec<f32>,
@@ -252,6 +252,19 @@ struct Solver<'a> {
     /// Per patch: the fraction of it that no footprint covers.
     uncovered: Vec<f32>,
     rays: u64,
+}
+
+/// What the gather reads of a node, in one cache line's half: the nodes themselves are
+/// three times larger, the radiosity is apart from them, and the sweeps over tens of millions
+/// of links are bound by memory.
+#[derive(Clone, Copy, Default)]
+#[repr(C, align(32))]
+struct Place {
+    centre: Vec3,
+    /// Cluster slot ([`NO_NODE`] for patches).
+    slot: u32,
+    /// Radiosity (patches), W/m^2, as of the last pull.
+    radiosity: [f32; 3],
 }
 
 /// A link to consider: new, or one from the previous pass to check again.
@@ -806,29 +819,32 @@ impl<'a> Solver<'a> {
     fn gather(&mut self, links: &[Link]) {
         self.gathered.iter_mut().for_each(|g| *g = [0.0; 3]);
         self.binned.iter_mut().for_each(|g| *g = Lobe::default());
-        // What the gather reads of each node, packed: the nodes themselves are six times
-        // larger, and the sweeps over tens of millions of links are bound by memory.
         if self.places.len() != self.h.len() {
             self.places = (self.h.nodes.iter())
-                .map(|n| {
-                    let slot = if n.is_patch() { NO_NODE } else { n.children };
-                    (n.centre, slot)
+                .map(|n| Place {
+                    centre: n.centre,
+                    slot: if n.is_patch() { NO_NODE } else { n.children },
+                    ..Place::default()
                 })
                 .collect();
+        }
+        for (p, b) in self.places.iter_mut().zip(&self.b) {
+            p.radiosity = b.map(|x| x as f32);
         }
         for l in links {
             let c = l.coupling() as f64;
             if c == 0.0 {
                 continue;
             }
-            let ((rc, r_slot), (sc, s_slot)) = (
-                self.places[l.receiver as usize],
-                self.places[l.source as usize],
+            let (r, s) = (
+                &self.places[l.receiver as usize],
+                &self.places[l.source as usize],
             );
+            let (rc, r_slot, sc, s_slot) = (r.centre, r.slot, s.centre, s.slot);
             // Only a cluster end needs the direction between the ends.
             let u = || (sc - rc).normalize_or_zero();
             let i = if s_slot == NO_NODE {
-                self.b[l.source as usize]
+                s.radiosity.map(|x| x as f64)
             } else {
                 let s = s_slot as usize;
                 lobe::toward(&self.lobes[s], self.h.clusters[s].normal, -u())
