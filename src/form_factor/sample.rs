@@ -31,6 +31,12 @@ impl Rng {
     pub fn next_f64(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
+
+    /// Uniform in `0..n` (`n > 0`), by the high half of a 128-bit product rather than a
+    /// division; the bias, at most `n / 2^64`, is far below anything a sample could show.
+    pub fn below(&mut self, n: u64) -> u64 {
+        ((self.next_u64() as u128 * n as u128) >> 64) as u64
+    }
 }
 
 /// Maps (u, v) in the unit square to a point of a triangle or quad (bilinear for quads;
@@ -96,16 +102,16 @@ pub fn stratified_points(corners: &[DVec3], count: usize, rng: &mut Rng, out: &m
     // target, and this runs for every shadow-ray batch).
     let k = (1..).find(|k| k * k >= count).unwrap_or(1);
     let strata = k * k;
-    // Random offset and odd stride make a permutation of the strata.
-    let start = (rng.next_u64() % strata as u64) as usize;
+    // A random first stratum and a stride coprime to their number make a permutation of
+    // the strata. The stratum `start + s * stride (mod k^2)` as base-k digits (i, j),
+    // stepped without division.
+    let (mut i, mut j) = (rng.below(k as u64) as usize, rng.below(k as u64) as usize);
     let stride = largest_coprime_stride(strata, rng);
-    // The stratum `start + s * stride (mod k^2)` as base-k digits (i, j), stepped without
-    // division.
-    let (mut i, mut j) = (start % k, start / k);
     let (si, sj) = (stride % k, stride / k);
+    let side = 1.0 / k as f64;
     for _ in 0..count {
-        let u = (i as f64 + rng.next_f64()) / k as f64;
-        let v = (j as f64 + rng.next_f64()) / k as f64;
+        let u = (i as f64 + rng.next_f64()) * side;
+        let v = (j as f64 + rng.next_f64()) * side;
         out.push(map_to_element(corners, u, v));
         i += si;
         j += sj;
@@ -124,19 +130,31 @@ fn largest_coprime_stride(n: usize, rng: &mut Rng) -> usize {
         return 1;
     }
     loop {
-        let s = 1 + (rng.next_u64() % (n as u64 - 1)) as usize;
+        let s = 1 + rng.below(n as u64 - 1) as usize;
         if gcd(s, n) == 1 {
             return s;
         }
     }
 }
 
-/// Greatest common divisor.
+/// Greatest common divisor, by Stein's binary method: shifts and subtractions, no division
+/// (it runs for every shadow-ray batch).
 pub(crate) fn gcd(mut a: usize, mut b: usize) -> usize {
-    while b != 0 {
-        (a, b) = (b, a % b);
+    if a == 0 || b == 0 {
+        return a | b;
     }
-    a
+    let shift = (a | b).trailing_zeros();
+    a >>= a.trailing_zeros();
+    loop {
+        b >>= b.trailing_zeros();
+        if a > b {
+            std::mem::swap(&mut a, &mut b);
+        }
+        b -= a;
+        if b == 0 {
+            return a << shift;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -172,13 +190,42 @@ mod tests {
     #[test]
     fn strata_are_each_used_once() {
         let square = [DVec3::ZERO, DVec3::X, DVec3::new(1.0, 1.0, 0.0), DVec3::Y];
-        let mut rng = Rng::for_pair(7, 1, 2);
         let mut pts = Vec::new();
-        stratified_points(&square, 16, &mut rng, &mut pts);
-        let mut seen = [0; 16];
-        for p in &pts {
-            seen[(p.x * 4.0) as usize + 4 * (p.y * 4.0) as usize] += 1;
+        for k in 2..=6 {
+            for seed in 0..50 {
+                let mut rng = Rng::for_pair(seed, 1, 2);
+                stratified_points(&square, k * k, &mut rng, &mut pts);
+                let mut seen = vec![0; k * k];
+                for p in &pts {
+                    let cell = |x: f64| (x * k as f64) as usize;
+                    seen[cell(p.x) + k * cell(p.y)] += 1;
+                }
+                assert_eq!(seen, vec![1; k * k], "{k} x {k} strata, seed {seed}");
+            }
         }
-        assert_eq!(seen, [1; 16]);
+    }
+
+    #[test]
+    fn binary_gcd_agrees_with_the_largest_common_divisor() {
+        for a in 0..80 {
+            for b in 0..80 {
+                let largest = (1..=a.max(b)).rev().find(|d| a % d == 0 && b % d == 0);
+                assert_eq!(gcd(a, b), largest.unwrap_or(0), "gcd({a}, {b})");
+            }
+        }
+    }
+
+    #[test]
+    fn below_draws_every_value_alike() {
+        let mut rng = Rng::for_pair(3, 4, 5);
+        let mut counts = [0u32; 7];
+        for _ in 0..70_000 {
+            counts[rng.below(7) as usize] += 1;
+        }
+        // 10,000 expected each, standard deviation about 93.
+        assert!(
+            counts.iter().all(|&c| c.abs_diff(10_000) < 500),
+            "{counts:?}"
+        );
     }
 }

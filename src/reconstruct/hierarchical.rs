@@ -210,7 +210,11 @@ impl Gather<'_> {
         };
         // Siblings are numbered in a row: most links fail this before any node is read
         // (each a cache miss).
-        if [b, c, d].iter().zip(1..).any(|(l, i)| l.source != a.source + i) {
+        if [b, c, d]
+            .iter()
+            .zip(1..)
+            .any(|(l, i)| l.source != a.source + i)
+        {
             return None;
         }
         let parent = h.node(a.source).parent;
