@@ -167,7 +167,10 @@ impl<'a> Domain<'a> {
     /// makes (at most: elements of zero area are left out): what [`Domain::mesh`] would
     /// build, known before anything is allocated.
     pub fn plan(&self, resolution: Resolution) -> Result<(f64, usize), MeshError> {
-        let polygons: Vec<&Polygon> = self.pieces.iter().map(|(_, p)| p.as_ref()).collect();
+        // The lengths that set every polygon's divisions, once: the count at a size is then
+        // a sum over them, and the bisection for an element count takes sixty.
+        let extents: Vec<(f64, Option<f64>)> =
+            (self.pieces.iter()).flat_map(|(_, p)| extents(p)).collect();
         let h = match resolution {
             Resolution::ElementSize(h) if h.is_finite() && h > 0.0 => h,
             Resolution::ElementSize(h) => {
@@ -180,9 +183,9 @@ impl<'a> Domain<'a> {
                     "element count must be positive".into(),
                 ))
             }
-            Resolution::ElementCount(n) => size_for_count(self.scene, &polygons, n),
+            Resolution::ElementCount(n) => size_for_count(self.scene, &extents, n),
         };
-        let count = count_elements(&polygons, h);
+        let count = count_elements(&extents, h);
         if count > u32::MAX as usize / 4 {
             return Err(MeshError::Resolution(format!(
                 "element size {h} m gives {count} elements, too many"
@@ -224,48 +227,59 @@ pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport),
     Domain::cut(scene).mesh(resolution)
 }
 
+/// What sets a polygon's grid divisions at any element size: for a quad the longer of each
+/// pair of opposite edges, `(u, Some(v))`; for a triangle, and each triangle of a fan, its
+/// longest edge, `(l, None)`.
+fn extents(p: &Polygon) -> impl Iterator<Item = (f64, Option<f64>)> + '_ {
+    let v = |k: usize| p.vertices[k].as_dvec3();
+    let quad = p.vertices.len() == 4;
+    let fan = if quad { 1..1 } else { 1..p.vertices.len() - 1 };
+    let quad = quad.then(|| {
+        let u = v(0).distance(v(1)).max(v(3).distance(v(2)));
+        (u, Some(v(1).distance(v(2)).max(v(0).distance(v(3)))))
+    });
+    quad.into_iter().chain(fan.map(move |k| {
+        let t = [v(0), v(k), v(k + 1)];
+        let longest = (0..3)
+            .map(|i| t[i].distance(t[(i + 1) % 3]))
+            .fold(0.0, f64::max);
+        (longest, None)
+    }))
+}
+
+/// Cells of edge at most `h` along a length.
+fn cells(len: f64, h: f64) -> usize {
+    ((len / h).ceil() as usize).max(1)
+}
+
 /// Grid divisions of a polygon: quads `(nu, nv)`, triangles and fans `(n, 0)`.
 fn divisions(p: &Polygon, h: f64) -> Vec<(usize, usize)> {
-    let v: Vec<DVec3> = p.vertices.iter().map(|v| v.as_dvec3()).collect();
-    let cells = |len: f64| ((len / h).ceil() as usize).max(1);
-    if v.len() == 4 {
-        let nu = cells(v[0].distance(v[1]).max(v[3].distance(v[2])));
-        let nv = cells(v[1].distance(v[2]).max(v[0].distance(v[3])));
-        return vec![(nu, nv)];
-    }
-    (1..v.len() - 1)
-        .map(|k| {
-            let t = [v[0], v[k], v[k + 1]];
-            let longest = (0..3)
-                .map(|i| t[i].distance(t[(i + 1) % 3]))
-                .fold(0.0, f64::max);
-            (cells(longest), 0)
-        })
+    extents(p)
+        .map(|(a, b)| (cells(a, h), b.map_or(0, |b| cells(b, h))))
         .collect()
 }
 
-fn count_elements(polygons: &[&Polygon], h: f64) -> usize {
-    polygons
-        .iter()
-        .flat_map(|p| divisions(p, h))
-        .map(|(a, b)| if b == 0 { a * a } else { a * b })
+/// Elements of the polygons whose [`extents`] are given, meshed at edge length `h`.
+fn count_elements(extents: &[(f64, Option<f64>)], h: f64) -> usize {
+    (extents.iter())
+        .map(|&(a, b)| cells(a, h) * b.map_or(cells(a, h), |b| cells(b, h)))
         .sum()
 }
 
 /// Edge length whose element count is closest to `target` (bisection; the count is monotone).
-fn size_for_count(scene: &Scene, polygons: &[&Polygon], target: usize) -> f64 {
+fn size_for_count(scene: &Scene, extents: &[(f64, Option<f64>)], target: usize) -> f64 {
     let diagonal = scene.diagonal() as f64;
     let (mut lo, mut hi) = (diagonal * 1e-6, diagonal * 2.0);
     for _ in 0..60 {
         let mid = (lo * hi).sqrt();
-        if count_elements(polygons, mid) > target {
+        if count_elements(extents, mid) > target {
             lo = mid;
         } else {
             hi = mid;
         }
     }
     // `hi` gives at most `target`; take `lo` if it is closer.
-    let (c_lo, c_hi) = (count_elements(polygons, lo), count_elements(polygons, hi));
+    let (c_lo, c_hi) = (count_elements(extents, lo), count_elements(extents, hi));
     if c_lo.abs_diff(target) < c_hi.abs_diff(target) {
         lo
     } else {
