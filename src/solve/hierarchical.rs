@@ -254,11 +254,11 @@ struct Solver<'a> {
     rays: u64,
 }
 
-/// What the gather reads of a node, in one cache line's half: the nodes themselves are
-/// three times larger, the radiosity is apart from them, and the sweeps over tens of millions
-/// of links are bound by memory.
+/// What the gather reads of a node, packed: the nodes themselves are three times larger, the
+/// radiosity is apart from them, and the sweeps over tens of millions of links are bound by
+/// memory. (Aligned to 32 bytes, so that none straddles two cache lines, it took 7 % more
+/// peak memory on `room-100k` for no measurable gain.)
 #[derive(Clone, Copy, Default)]
-#[repr(C, align(32))]
 struct Place {
     centre: Vec3,
     /// Cluster slot ([`NO_NODE`] for patches).
