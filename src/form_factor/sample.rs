@@ -31,12 +31,6 @@ impl Rng {
     pub fn next_f64(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
-
-    /// Uniform in `0..n` (`n > 0`), by the high half of a 128-bit product rather than a
-    /// division; the bias, at most `n / 2^64`, is far below anything a sample could show.
-    pub fn below(&mut self, n: u64) -> u64 {
-        ((self.next_u64() as u128 * n as u128) >> 64) as u64
-    }
 }
 
 /// Maps (u, v) in the unit square to a point of a triangle or quad (bilinear for quads;
@@ -102,16 +96,16 @@ pub fn stratified_points(corners: &[DVec3], count: usize, rng: &mut Rng, out: &m
     // target, and this runs for every shadow-ray batch).
     let k = (1..).find(|k| k * k >= count).unwrap_or(1);
     let strata = k * k;
-    // A random first stratum and a stride coprime to their number make a permutation of
-    // the strata. The stratum `start + s * stride (mod k^2)` as base-k digits (i, j),
-    // stepped without division.
-    let (mut i, mut j) = (rng.below(k as u64) as usize, rng.below(k as u64) as usize);
+    // Random offset and odd stride make a permutation of the strata.
+    let start = (rng.next_u64() % strata as u64) as usize;
     let stride = largest_coprime_stride(strata, rng);
+    // The stratum `start + s * stride (mod k^2)` as base-k digits (i, j), stepped without
+    // division.
+    let (mut i, mut j) = (start % k, start / k);
     let (si, sj) = (stride % k, stride / k);
-    let side = 1.0 / k as f64;
     for _ in 0..count {
-        let u = (i as f64 + rng.next_f64()) * side;
-        let v = (j as f64 + rng.next_f64()) * side;
+        let u = (i as f64 + rng.next_f64()) / k as f64;
+        let v = (j as f64 + rng.next_f64()) / k as f64;
         out.push(map_to_element(corners, u, v));
         i += si;
         j += sj;
@@ -130,7 +124,7 @@ fn largest_coprime_stride(n: usize, rng: &mut Rng) -> usize {
         return 1;
     }
     loop {
-        let s = 1 + rng.below(n as u64 - 1) as usize;
+        let s = 1 + (rng.next_u64() % (n as u64 - 1)) as usize;
         if gcd(s, n) == 1 {
             return s;
         }
@@ -213,19 +207,5 @@ mod tests {
                 assert_eq!(gcd(a, b), largest.unwrap_or(0), "gcd({a}, {b})");
             }
         }
-    }
-
-    #[test]
-    fn below_draws_every_value_alike() {
-        let mut rng = Rng::for_pair(3, 4, 5);
-        let mut counts = [0u32; 7];
-        for _ in 0..70_000 {
-            counts[rng.below(7) as usize] += 1;
-        }
-        // 10,000 expected each, standard deviation about 93.
-        assert!(
-            counts.iter().all(|&c| c.abs_diff(10_000) < 500),
-            "{counts:?}"
-        );
     }
 }
