@@ -79,10 +79,10 @@ struct OnPolygon {
     frame: Frame,
     loops: Vec<Vec<DVec2>>,
     boxes: Vec<[DVec2; 2]>,
-    /// The grid's lower corner and cells per metre along each axis.
+    /// The grid's lower corner, cells per metre along each axis, and cells along each.
     lo: DVec2,
     scale: DVec2,
-    cells: [usize; 2],
+    side: usize,
     /// The loops whose boxes meet cell `k` are `items[start[k]..start[k + 1]]`.
     start: Vec<u32>,
     items: Vec<u32>,
@@ -94,7 +94,6 @@ impl OnPolygon {
         let [lo, hi] = bounds(boxes.iter().flatten().copied());
         // About one footprint a cell.
         let side = (loops.len() as f64).sqrt().ceil() as usize;
-        let cells = [side, side];
         let scale = DVec2::splat(side as f64) / (hi - lo).max(DVec2::splat(1e-300));
         let mut grid = OnPolygon {
             frame,
@@ -102,7 +101,7 @@ impl OnPolygon {
             boxes,
             lo,
             scale,
-            cells,
+            side,
             start: vec![0; side * side + 1],
             items: Vec::new(),
         };
@@ -131,27 +130,28 @@ impl OnPolygon {
     fn range(&self, a: DVec2, b: DVec2) -> impl Iterator<Item = (usize, usize)> + Clone {
         let cell = |p: DVec2, k: usize| {
             let t = ((p[k] - self.lo[k]) * self.scale[k]).floor();
-            t.clamp(0.0, (self.cells[k] - 1) as f64) as usize
+            t.clamp(0.0, (self.side - 1) as f64) as usize
         };
         let (x0, x1, y0, y1) = (cell(a, 0), cell(b, 0), cell(a, 1), cell(b, 1));
         (y0..=y1).flat_map(move |y| (x0..=x1).map(move |x| (x, y)))
     }
 
+    /// The loops whose boxes meet cell `(x, y)`.
+    fn at(&self, (x, y): (usize, usize)) -> &[u32] {
+        let k = y * self.side + x;
+        &self.items[self.start[k] as usize..self.start[k + 1] as usize]
+    }
+
     /// The loops whose boxes meet the cell of point `p` (the nearest cell, outside the
     /// grid).
     fn cell(&self, p: DVec2) -> &[u32] {
-        let (x, y) = self.range(p, p).next().unwrap_or_default();
-        let k = y * self.cells[0] + x;
-        &self.items[self.start[k] as usize..self.start[k + 1] as usize]
+        self.at(self.range(p, p).next().unwrap_or_default())
     }
 
     /// The loops whose boxes meet the box from `a` to `b`, each once.
     fn near(&self, a: DVec2, b: DVec2) -> Vec<u32> {
         let mut found: Vec<u32> = (self.range(a, b))
-            .flat_map(|(x, y)| {
-                let k = y * self.cells[0] + x;
-                self.items[self.start[k] as usize..self.start[k + 1] as usize].iter()
-            })
+            .flat_map(|c| self.at(c))
             .copied()
             .filter(|&i| {
                 let [l, h] = self.boxes[i as usize];
@@ -447,7 +447,6 @@ fn loops(frame: &Frame, edges: &[ContactEdge], eps: f64) -> Vec<Vec<DVec2>> {
     out
 }
 
-/// The signed area of a plane polygon (positive counter-clockwise).
 /// The lower and upper corners of the box about `points`.
 fn bounds(points: impl IntoIterator<Item = DVec2>) -> [DVec2; 2] {
     (points.into_iter()).fold([DVec2::MAX, DVec2::MIN], |[a, b], p| [a.min(p), b.max(p)])
@@ -458,6 +457,7 @@ fn inside_convex(f: &[DVec2], p: DVec2) -> bool {
     (0..f.len()).all(|i| (f[(i + 1) % f.len()] - f[i]).perp_dot(p - f[i]) >= 0.0)
 }
 
+/// The signed area of a plane polygon (positive counter-clockwise).
 fn area(p: &[DVec2]) -> f64 {
     let n = p.len();
     0.5 * (0..n).map(|i| p[i].perp_dot(p[(i + 1) % n])).sum::<f64>()

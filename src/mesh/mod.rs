@@ -232,9 +232,13 @@ pub fn mesh(scene: &Scene, resolution: Resolution) -> Result<(Mesh, MeshReport),
 /// longest edge, `(l, None)`.
 fn extents(p: &Polygon) -> impl Iterator<Item = (f64, Option<f64>)> + '_ {
     let v = |k: usize| p.vertices[k].as_dvec3();
-    let quad = p.vertices.len() == 4;
-    let fan = if quad { 1..1 } else { 1..p.vertices.len() - 1 };
-    let quad = quad.then(|| {
+    let is_quad = p.vertices.len() == 4;
+    let fan = if is_quad {
+        1..1
+    } else {
+        1..p.vertices.len() - 1
+    };
+    let quad = is_quad.then(|| {
         let u = v(0).distance(v(1)).max(v(3).distance(v(2)));
         (u, Some(v(1).distance(v(2)).max(v(0).distance(v(3)))))
     });
@@ -262,7 +266,10 @@ fn divisions(p: &Polygon, h: f64) -> Vec<(usize, usize)> {
 /// Elements of the polygons whose [`extents`] are given, meshed at edge length `h`.
 fn count_elements(extents: &[(f64, Option<f64>)], h: f64) -> usize {
     (extents.iter())
-        .map(|&(a, b)| cells(a, h) * b.map_or(cells(a, h), |b| cells(b, h)))
+        .map(|&(a, b)| {
+            let n = cells(a, h);
+            n * b.map_or(n, |b| cells(b, h))
+        })
         .sum()
 }
 

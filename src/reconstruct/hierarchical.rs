@@ -223,8 +223,8 @@ impl Gather<'_> {
         }
         let p = h.node(parent);
         let four = [a, b, c, d];
-        let siblings = (four.iter().enumerate())
-            .all(|(i, l)| l.source == p.children + i as u32 && !l.visibility.is_nan());
+        // In a row from the first child, as tested above.
+        let siblings = a.source == p.children && four.iter().all(|l| !l.visibility.is_nan());
         let far = self.point.x.distance(p.centre.as_dvec3()) >= NEAR * p.radius as f64;
         if !(siblings && far) {
             return None;
