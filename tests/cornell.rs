@@ -191,22 +191,32 @@ fn non_convergence_is_reported() {
 }
 
 #[test]
-fn default_preset_export_scores_within_one_and_a_half_percent() {
+fn default_preset_export_scores_within_one_point_seven_percent_over_three_seeds() {
+    // The shadow rays' seed moves one run's score by about a quarter of it (seeds 1 to 5:
+    // 1.24, 1.90, 1.45, 1.46, 1.46 %), so a bound on a single seed holds by that seed's
+    // luck: any change in how the rays are drawn can cross it. The mean of three seeds
+    // varies about a third as much. Measured: 1.53 % (seeds 1 to 3); with the floor meshed
+    // whole under the blocks (elements straddling the contact lines), 1.83 % at seed 1.
     let scene = cornell_box();
-    let out = run(&scene, &Settings::preset(Quality::Default));
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("cornell.ply");
-    io::ply::write_lit_ply(&path, &out.lit, None).unwrap();
-    let lit = io::ply::read_ply(&path).unwrap();
     let probes = evaluate::load_probes(&data("cornell_box/probes.json")).unwrap();
-    let score = evaluate::score(&lit, &probes, Matching::default());
-    assert_eq!(score.unmatched, 0);
-    assert_eq!(score.overall.n, 370);
-    // Measured 1.23 %; with the floor meshed whole under the blocks (elements straddling
-    // the contact lines) 1.83 %.
-    assert!(
-        score.overall.rel_rms <= 0.015,
-        "probe relative RMS {:.4}",
-        score.overall.rel_rms
-    );
+    let dir = tempfile::tempdir().unwrap();
+    let seeds = [1, 2, 3];
+    let mut sum = 0.0;
+    for seed in seeds {
+        let settings = pipeline::Overrides {
+            seed: Some(seed),
+            ..Default::default()
+        }
+        .settings();
+        let out = run(&scene, &settings);
+        let path = dir.path().join(format!("cornell-{seed}.ply"));
+        io::ply::write_lit_ply(&path, &out.lit, None).unwrap();
+        let lit = io::ply::read_ply(&path).unwrap();
+        let score = evaluate::score(&lit, &probes, Matching::default());
+        assert_eq!(score.unmatched, 0);
+        assert_eq!(score.overall.n, 370);
+        sum += score.overall.rel_rms;
+    }
+    let mean = sum / seeds.len() as f64;
+    assert!(mean <= 0.017, "mean probe relative RMS {mean:.4}");
 }
