@@ -108,7 +108,7 @@ struct Common {
     /// jacobi, gauss-seidel, progressive, direct [default: auto]
     #[arg(long)]
     solver: Option<solve::Method>,
-    /// Relative residual at which the solver stops [default: 1e-6]
+    /// Relative residual at which the solver stops [default: 1e-6, hierarchical 1e-4]
     #[arg(long)]
     tolerance: Option<f64>,
     /// Most solver sweeps [default: 1000]

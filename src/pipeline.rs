@@ -241,7 +241,7 @@ impl Overrides {
             s.solver.method = m;
         }
         if let Some(t) = self.tolerance {
-            s.solver.tolerance = t;
+            s.solver.tolerance = Some(t);
         }
         if let Some(m) = self.max_iterations {
             s.solver.max_iterations = m;

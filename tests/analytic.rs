@@ -25,7 +25,7 @@ fn settings(element_size: f64) -> Settings {
         resolution: Resolution::ElementSize(element_size),
         ..Settings::default()
     };
-    s.solver.tolerance = 1e-9;
+    s.solver.tolerance = Some(1e-9);
     s.solver.method = solve::Method::GaussSeidel;
     s
 }

@@ -23,7 +23,7 @@ fn settings(basis: Basis, element_size: f64) -> Settings {
         basis,
         ..Settings::default()
     };
-    s.solver.tolerance = 1e-9;
+    s.solver.tolerance = Some(1e-9);
     s.solver.method = solve::Method::GaussSeidel;
     s.reconstruct.method = reconstruct::Method::Average;
     s

@@ -44,7 +44,7 @@ fn all_solvers_agree() {
     let solve_with = |method| {
         let settings = SolverSettings {
             method,
-            tolerance: 1e-10,
+            tolerance: Some(1e-10),
             max_iterations: 10_000,
         };
         solve::solve(&system, &settings, &Progress::none()).unwrap()
@@ -99,7 +99,7 @@ fn relighting_reuses_the_factorization() {
         &system,
         &SolverSettings {
             method: Method::GaussSeidel,
-            tolerance: 1e-11,
+            tolerance: Some(1e-11),
             max_iterations: 10_000,
         },
         &Progress::none(),

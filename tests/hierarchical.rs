@@ -18,7 +18,7 @@ use radiosity::solve::Method;
 fn hierarchical(display: usize) -> Settings {
     let mut s = Settings::default();
     s.solver.method = Method::Hierarchical;
-    s.solver.tolerance = 1e-9;
+    s.solver.tolerance = Some(1e-9);
     s.resolution = Resolution::ElementCount(display);
     s
 }

@@ -76,7 +76,7 @@ fn ply_furnace_in_every_format_gives_e_over_one_minus_rho() {
         resolution: Resolution::ElementSize(0.125),
         ..Settings::default()
     };
-    settings.solver.tolerance = 1e-9;
+    settings.solver.tolerance = Some(1e-9);
     settings.solver.method = solve::Method::GaussSeidel;
     let out = run(&scenes[1], &settings);
     let exact = std::f64::consts::PI / (1.0 - rho);

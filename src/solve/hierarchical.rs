@@ -78,6 +78,14 @@ use glam::{DVec3, Vec3};
 use std::f64::consts::PI;
 use std::time::Instant;
 
+/// Relative residual at which the hierarchical solver stops unless told otherwise. Each
+/// link is allowed an error of the link tolerance (3e-3 by default), so solving much
+/// further buys nothing: against 1e-6, `room-100k` takes 20 sweeps rather than 27 (2.03
+/// against 2.60 s) with a mean vertex change of 0.07 %, `room-10k`'s error against a tight
+/// solution moves from 3.367/3.379/3.441 % to 3.368/3.380/3.442 % (three seeds) and the
+/// Cornell box's from 0.949 % to 0.945 % (six seeds).
+pub const TOLERANCE: f64 = 1e-4;
+
 /// Shadow rays that tell how a partly visible link's visibility varies across its split
 /// receiver (once, for the final links).
 const VISIBILITY_SLOPE_RAYS: usize = 16;
@@ -1240,12 +1248,7 @@ fn solve_then<T>(
     check: impl FnOnce(&mut Solver, &[Link]) -> T,
 ) -> Result<(HierarchicalSolution, SolveReport, T), SolveError> {
     let start = Instant::now();
-    if !(solver.tolerance > 0.0 && solver.tolerance < 1.0) {
-        return Err(SolveError::Settings(format!(
-            "tolerance {} must be in (0, 1)",
-            solver.tolerance
-        )));
-    }
+    let tolerance = solver.checked_tolerance(Method::Hierarchical)?;
     if !(settings.link_tolerance > 0.0 && settings.min_edge > 0.0) {
         return Err(SolveError::Settings(format!(
             "link tolerance {} and smallest edge {} must be positive",
@@ -1265,7 +1268,7 @@ fn solve_then<T>(
     let (mut links, _) = s.refine(Vec::new());
     s.mark_buried(&links);
     refine_seconds += t.elapsed().as_secs_f64();
-    let coarse = solver.tolerance.max(1e-3);
+    let coarse = tolerance.max(1e-3);
     let mut passes = 1;
     loop {
         let sweeps = s.solve(&links, coarse, solver.max_iterations, &mut history)?;
@@ -1309,7 +1312,7 @@ fn solve_then<T>(
     s.pull(s.h.top, None);
     iterations += s.solve(
         &links,
-        solver.tolerance,
+        tolerance,
         solver.max_iterations,
         &mut history,
     )?;

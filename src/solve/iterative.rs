@@ -18,6 +18,7 @@ pub(super) fn iterate(
     progress: &Progress,
 ) -> Result<Iterated, SolveError> {
     let n = system.len();
+    let tolerance = settings.tolerance(method);
     let mut b = super::to_channels(&system.emission);
     let mut next: Option<Channels> =
         (method == Method::Jacobi).then(|| std::array::from_fn(|_| vec![0.0; n]));
@@ -43,10 +44,10 @@ pub(super) fn iterate(
         }
         let update = diff2.sqrt() / previous_norm.max(f64::MIN_POSITIVE);
         progress.advance(Stage::Solve, sweep as u64);
-        if update < settings.tolerance {
+        if update < tolerance {
             let residual = system.residual(&b);
             history.push(residual);
-            if residual < settings.tolerance {
+            if residual < tolerance {
                 progress.finish(Stage::Solve);
                 return Ok((b, sweep, history, [0.0; 3]));
             }
@@ -73,6 +74,6 @@ pub(super) fn not_converged(
         method,
         iterations,
         residual: history.last().copied().unwrap_or(f64::NAN),
-        tolerance: settings.tolerance,
+        tolerance: settings.tolerance(method),
     }
 }

@@ -101,8 +101,9 @@ impl Method {
 pub struct SolverSettings {
     /// Solver. Default auto.
     pub method: Method,
-    /// Relative residual at which iteration stops. Default 1e-6.
-    pub tolerance: f64,
+    /// Relative residual at which iteration stops. Default (`None`): [`DENSE_TOLERANCE`]
+    /// for the element solvers, [`hierarchical::TOLERANCE`] for the hierarchical one.
+    pub tolerance: Option<f64>,
     /// Most sweeps (Jacobi, Gauss-Seidel) or sweeps' worth of shots (progressive: this
     /// times the element count) before giving up. Default 1000.
     pub max_iterations: usize,
@@ -112,8 +113,33 @@ impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             method: Method::Auto,
-            tolerance: 1e-6,
+            tolerance: None,
             max_iterations: 1000,
+        }
+    }
+}
+
+/// Relative residual at which the element solvers stop unless told otherwise.
+pub const DENSE_TOLERANCE: f64 = 1e-6;
+
+impl SolverSettings {
+    /// The relative residual `method` stops at: the one set, or the method's default.
+    pub fn tolerance(&self, method: Method) -> f64 {
+        self.tolerance.unwrap_or(match method {
+            Method::Hierarchical => hierarchical::TOLERANCE,
+            _ => DENSE_TOLERANCE,
+        })
+    }
+
+    /// [`SolverSettings::tolerance`], refused unless it lies in (0, 1).
+    pub(crate) fn checked_tolerance(&self, method: Method) -> Result<f64, SolveError> {
+        let t = self.tolerance(method);
+        if t > 0.0 && t < 1.0 {
+            Ok(t)
+        } else {
+            Err(SolveError::Settings(format!(
+                "tolerance {t} must be in (0, 1)"
+            )))
         }
     }
 }
@@ -397,14 +423,9 @@ pub fn solve(
     progress: &Progress,
 ) -> Result<Solution, SolveError> {
     let start = Instant::now();
-    if !(settings.tolerance > 0.0 && settings.tolerance < 1.0) {
-        return Err(SolveError::Settings(format!(
-            "tolerance {} must be in (0, 1)",
-            settings.tolerance
-        )));
-    }
-    system.check_solvable()?;
     let method = settings.method.resolve(0);
+    settings.checked_tolerance(method)?;
+    system.check_solvable()?;
     let (b, iterations, residual_history, ambient) = match method {
         Method::Jacobi | Method::GaussSeidel => {
             iterative::iterate(method, system, settings, progress)?

@@ -22,6 +22,7 @@ pub(super) fn shoot(
     progress: &Progress,
 ) -> Result<(Channels, usize, Vec<f64>, [f64; 3]), SolveError> {
     let n = system.len();
+    let tolerance = settings.tolerance(Method::Progressive);
     let mut b = super::to_channels(&system.emission);
     let mut unshot = b.clone();
     let mut history = Vec::new();
@@ -67,7 +68,7 @@ pub(super) fn shoot(
             let estimate = norm(&unshot) / norm(&b).max(f64::MIN_POSITIVE);
             history.push(estimate);
             progress.advance(Stage::Solve, shot as u64);
-            if estimate < settings.tolerance {
+            if estimate < tolerance {
                 progress.finish(Stage::Solve);
                 return Ok((b, shot, history, ambient(system, &unshot)));
             }

@@ -59,7 +59,7 @@ fn solve_all(n: usize, row_sum: f64, reflectance: f64) -> Vec<Solution> {
     .map(|method| {
         let settings = SolverSettings {
             method,
-            tolerance: 1e-10,
+            tolerance: Some(1e-10),
             max_iterations: 100_000,
         };
         solve(&sys, &settings, &Progress::none()).unwrap()
@@ -109,7 +109,7 @@ fn progressive_shooting_settles_elements_without_area() {
     let run = |method| {
         let settings = SolverSettings {
             method,
-            tolerance: 1e-10,
+            tolerance: Some(1e-10),
             max_iterations: 100_000,
         };
         solve(&sys, &settings, &Progress::none()).unwrap()
@@ -197,7 +197,7 @@ fn too_few_iterations_is_an_error_not_a_result() {
     for method in [Method::Jacobi, Method::GaussSeidel, Method::Progressive] {
         let settings = SolverSettings {
             method,
-            tolerance: 1e-12,
+            tolerance: Some(1e-12),
             max_iterations: 3,
         };
         let e = solve(&sys, &settings, &Progress::none()).unwrap_err();
