@@ -42,14 +42,17 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
         .map(|b| (b[0] as f64 / expected - 1.0).abs())
         .fold(0.0, f64::max);
     let e = &out.report.solve.energy;
-    // Measured: mean -0.07 %, worst vertex 3.1 % (on the cube's edges; 7.1 % before the
+    // Measured: mean +0.14 %, worst vertex 3.7 % (on the cube's edges; -0.07 % and 3.9 %
+    // with cluster receivers judged against a tenth of the scene's mean emitted radiosity
+    // rather than their own, 9.5 % worst with their own but without the display evaluating
+    // the nearest clusters' links at the vertex; 7.1 % before the
     // push took the receivers' slopes, the small leaves along the edges, which the display
     // takes near sources from, having their ancestors' light unchanged). A third of the
     // light crosses cluster links. Before their points' model was corrected by the
     // clusters' parts: +0.43 % and 7.8 % (links from clusters spanning an edge of the cube
     // were 5.9 % high), and +0.49 % once flat clusters' lobes were exact, the order-two
     // expansion's errors having offset part of it. Sources taken as points rather than
-    // disks: +0.94 %. The bound is 0.5 %.
+    // disks: +0.94 %. The target is 0.5 %.
     assert!(mean.abs() < 3e-3, "mean radiosity off by {mean}");
     assert!(worst < 0.05, "a display vertex is off by {worst}");
     // Closed: all that is emitted is absorbed, and what leaves the surfaces arrives at them

@@ -302,19 +302,38 @@ pub fn projected_area(h: &Hierarchy, id: NodeId, w: Vec3, weights: &[f32; 6]) ->
 ///
 /// with `A_p` the source's area projected toward the receiver.
 pub fn cluster_factor(h: &Hierarchy, r: NodeId, s: NodeId, g: &PointCoupling) -> f64 {
-    let (rn, sn) = (h.node(r), h.node(s));
+    let rn = h.node(r);
+    let normal = rn.is_patch().then_some(rn.normal);
+    points_factor(h, g.direction, g.distance, normal, s)
+}
+
+/// [`cluster_factor`] from point `x` of unit normal `normal` (a patch receiver there) to
+/// `s`.
+pub fn cluster_factor_at(h: &Hierarchy, x: DVec3, normal: DVec3, s: NodeId) -> f64 {
+    let d = h.node(s).centre.as_dvec3() - x;
+    let distance = d.length();
+    if distance <= 0.0 {
+        return 0.0;
+    }
+    let u = (d / distance).as_vec3();
+    points_factor(h, u, distance, Some(normal.as_vec3()), s)
+}
+
+/// [`cluster_factor`] toward `s` from a receiver at `distance` along `u` from it, of
+/// normal `normal` where it is a patch.
+fn points_factor(h: &Hierarchy, u: Vec3, distance: f64, normal: Option<Vec3>, s: NodeId) -> f64 {
+    let sn = h.node(s);
     // The source seen as a disk of its projected area `A_p` rather than a point:
     // `A_p / (pi d^2 + A_p)` is the exact factor of a facing disk on its axis, and stays
     // below one as clusters come close, where `A_p / (pi d^2)` overshoots.
-    let w = -g.direction;
+    let w = -u;
     let disk = projected_area(h, s, w, &axis_weights(w)) as f64;
-    let inv = 1.0 / (PI * g.distance * g.distance + disk);
-    let mut f = inv;
-    if rn.is_patch() {
-        f *= rn.normal.dot(g.direction).max(0.0) as f64;
+    let mut f = 1.0 / (PI * distance * distance + disk);
+    if let Some(n) = normal {
+        f *= n.dot(u).max(0.0) as f64;
     }
     if sn.is_patch() {
-        f *= (sn.area * (-sn.normal.dot(g.direction)).max(0.0)) as f64;
+        f *= (sn.area * (-sn.normal.dot(u)).max(0.0)) as f64;
     }
     f
 }

@@ -69,6 +69,13 @@ pub fn add_cosine(lobe: &mut Lobe, n: Vec3, weight: [f64; 3]) {
     }
 }
 
+/// One clamped cosine `max(0, u . n)` as the expansion has it: what [`add_cosine`] about
+/// `u` then [`eval`] at `n` give for a single direction (before [`eval`]'s clamp at zero).
+pub fn cosine(u: Vec3, n: Vec3) -> f64 {
+    let (a, b) = (basis(u), basis(n));
+    (0..9).map(|k| (COSINE[k] * a[k] * b[k]) as f64).sum()
+}
+
 /// Adds `scale * other` to `lobe`.
 pub fn add(lobe: &mut Lobe, other: &Lobe, scale: f32) {
     for k in 0..9 {

@@ -23,6 +23,7 @@
 //! (within 1.5 radii), it is taken from its children.
 
 use crate::form_factor::link::{self, Link};
+use crate::form_factor::lobe;
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{clear_toward, kernel, shoot};
 use crate::mesh::hierarchy::{axis_weights, NodeId, NO_NODE};
@@ -64,6 +65,14 @@ const LITTLE: f64 = 1e-3;
 /// where the rays' noise is what shows. Cornell box, six seeds: 5 gave 0.99 % probe error,
 /// 10 gives 0.94 %, 20 0.92 % for a quarter more of the display's rays.
 const PENUMBRA_RAYS: usize = 10;
+
+/// The clusters above a point's root, up to this many times the root's radius, whose links
+/// the display evaluates at the point. The push gives every root of a cluster the light of
+/// the cluster's links at its centre, with the root's cosine: the light from a wall patch at
+/// a floor point beside the wall falls to nothing at the wall (the patch sees it edge-on),
+/// which the root's one value misses. Closed cube, against `B = E / (1 - rho)`: the worst
+/// display vertex 3.9 % to 2.7 %, 3.6 % to 3.7 % reaching four times the radius.
+const NEAR_CLUSTERS: f32 = 2.0;
 
 /// A point on a surface.
 #[derive(Clone, Copy, Debug)]
@@ -135,10 +144,69 @@ pub fn radiosity_at(
         root = id;
         id = h.node(id).parent;
     }
-    let (from, h) = (solution.from_clusters(root), gather.irradiance);
+    let (mut from, h) = (solution.from_clusters(root), gather.irradiance);
+    let near = near_clusters(solution, point, root);
+    for k in 0..3 {
+        from[k] = (from[k] + near[k]).max(0.0);
+    }
     let mut out = gather.out;
     out.radiosity = std::array::from_fn(|k| e[k] + rho[k] * (h[k] + from[k]));
     out
+}
+
+/// How much more than the push gave `root` the links into the clusters just above it
+/// (up to [`NEAR_CLUSTERS`] times its radius) bring `point`: each link's light at the point,
+/// less what the push gave the root for it (see the module documentation).
+fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -> [f64; 3] {
+    let h = &solution.hierarchy;
+    let r = h.node(root);
+    let reach = NEAR_CLUSTERS * r.radius;
+    let mut sum = [0.0; 3];
+    let mut id = r.parent;
+    while id != NO_NODE && h.node(id).radius <= reach {
+        let c = h.node(id);
+        let flat = h.clusters[c.children as usize].normal;
+        for l in solution.links_of(id) {
+            if !(l.visibility > 0.0) {
+                continue;
+            }
+            let s = h.node(l.source);
+            let g = link::point_coupling(h, id, l.source);
+            let at_centre = link::cluster_factor(h, id, l.source, &g);
+            let d = s.centre.as_dvec3() - point.x;
+            let distance = d.length();
+            if at_centre <= 0.0 || distance <= 0.0 {
+                continue;
+            }
+            // What the push gave the root: the link's factor at the cluster's centre, times
+            // the root's cosine toward the source as the cluster takes it in.
+            let u = g.direction;
+            let (i_centre, i_point) = if s.is_patch() {
+                let b = solution.radiosity[l.source as usize];
+                (b, b)
+            } else {
+                let w = (-d / distance).as_vec3();
+                (
+                    solution.cluster_intensity(l.source, -u),
+                    solution.cluster_intensity(l.source, w),
+                )
+            };
+            let cosine = match flat {
+                Some(n) => n.dot(u).max(0.0) as f64,
+                None => lobe::cosine(u, r.normal),
+            };
+            // At the point: the same model from the point, its own cosine, scaled as the
+            // link's factor is (the correction from the clusters' parts).
+            let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source)
+                * (l.factor as f64 / at_centre);
+            let v = l.visibility as f64;
+            for k in 0..3 {
+                sum[k] += v * (at_point * i_point[k] - l.factor as f64 * cosine * i_centre[k]);
+            }
+        }
+        id = c.parent;
+    }
+    sum
 }
 
 /// The gather at one point: what it reads, and what it has summed so far.

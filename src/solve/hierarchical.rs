@@ -24,7 +24,9 @@
 //!   is too large and 20 where all of it is, the number fixed before any is cast, so that
 //!   the estimate stays unbiased;
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
-//!   bounding spheres. The link's factor, the ends taken as points, is corrected by the same
+//!   bounding spheres, relative to the receiver's radiosity (a cluster's mean over its
+//!   patches) where either end is a patch, and to a tenth of the scene's mean emitted
+//!   radiosity between two clusters. The link's factor, the ends taken as points, is corrected by the same
 //!   model over the larger end's parts two levels down. It knows nothing of which way the
 //!   ends' patches face, so a link whose shadow rays drew no pair of points facing each
 //!   other (two sides of a sphere) is dropped.
@@ -186,7 +188,8 @@ pub struct HierarchicalSolution {
     pub links: Vec<Link>,
     /// Links of node `i`: `links[link_start[i]..link_start[i + 1]]`.
     link_start: Vec<u32>,
-    /// Radiosity of every patch node (area average for inner nodes), W/m^2.
+    /// Radiosity of every patch node (area average for inner nodes, and over the visible
+    /// patches for clusters), W/m^2.
     pub radiosity: Vec<[f64; 3]>,
     /// First moment of every patch's radiosity about its centre (see [`Solver::moment`]).
     moments: Vec<[Vec3; 3]>,
@@ -218,7 +221,7 @@ struct Solver<'a> {
     min_area: f32,
     reflectance: Vec<[f64; 3]>,
     exitance: Vec<[f64; 3]>,
-    /// Per node: radiosity (patches).
+    /// Per node: radiosity (patches), mean radiosity over the visible area (clusters).
     b: Vec<[f64; 3]>,
     /// Per patch, per channel: the first moment of its radiosity about its centre,
     /// `M = int (B - B_mean)(y - c) dy` over its visible part, W m (0 for leaves, which are
@@ -374,14 +377,18 @@ impl<'a> Solver<'a> {
     /// links (plain power, `A_R`, lets small receivers be badly wrong; plain radiosity,
     /// `A_R^0`, spends links on them).
     fn too_large(&self, power: f64, r: NodeId) -> bool {
-        let n = self.h.node(r);
-        let own = if n.is_patch() {
+        let own = if self.h.node(r).is_patch() {
             max3(self.b[r as usize])
         } else {
             0.0
         };
+        self.too_large_against(power, r, own)
+    }
+
+    /// [`Solver::too_large`] with the receiver's radiosity taken as `own`, W/m^2.
+    fn too_large_against(&self, power: f64, r: NodeId, own: f64) -> bool {
         let level = own.max(0.1 * self.b_ref);
-        let area = (n.area as f64).max(1e-300);
+        let area = (self.h.node(r).area as f64).max(1e-300);
         power / area / level * (area / self.total_area).sqrt() > self.settings.link_tolerance
     }
 
@@ -668,7 +675,16 @@ impl<'a> Solver<'a> {
             return old.is_some();
         }
         let bound = rho * projected_r * intensity / (PI * g.gap * g.gap);
-        if self.too_large(bound, r) && self.split_either(r, s, larger_first, stack) {
+        // A cluster receiver is judged against its own mean radiosity, as a patch is, where
+        // the source is a patch. Between two clusters it stays judged against a tenth of the
+        // scene's mean: a non-flat source's order-two lobe is 2 to 5 % off, and links that
+        // carry much of it put the closed cube's furnace 1.5 % high (against 0.14 %).
+        let own = if rn.is_patch() || sn.is_patch() {
+            max3(self.b[r as usize])
+        } else {
+            0.0
+        };
+        if self.too_large_against(bound, r, own) && self.split_either(r, s, larger_first, stack) {
             return true;
         }
         let mut visibility = old.map_or(UNKNOWN, |l| l.visibility);
@@ -950,7 +966,8 @@ impl<'a> Solver<'a> {
     /// Pull: leaves take `B = E + rho H`, moved `x` times their change further when `leaves`
     /// is `Some(x)` (left as they are when `None`), inner patches the
     /// average of their children over the visible area, clusters the sum of their
-    /// children's six-axis power. Returns the area-weighted squared
+    /// children's six-axis power and lobes, and their mean radiosity (what the oracle judges
+    /// a cluster receiver against). Returns the area-weighted squared
     /// change and squared value of the leaves' radiosity.
     fn pull(&mut self, id: NodeId, leaves: Option<f64>) -> (f64, f64) {
         let n = self.h.node(id);
@@ -1002,10 +1019,14 @@ impl<'a> Solver<'a> {
             let (mut change, mut value) = (0.0, 0.0);
             let mut power = [[0.0; 3]; 6];
             let mut lobe = Lobe::default();
+            let (mut sum, mut visible) = ([0.0; 3], 0.0);
             for c in self.h.clusters[slot].children {
                 let (dc, dv) = self.pull(c, leaves);
                 change += dc;
                 value += dv;
+                let a = self.visible[c as usize] as f64;
+                add_scaled(&mut sum, a, self.b[c as usize]);
+                visible += a;
                 let child = self.h.node(c);
                 if child.is_patch() {
                     let w = axis_weights(child.normal);
@@ -1024,6 +1045,7 @@ impl<'a> Solver<'a> {
             }
             self.power[slot] = power;
             self.lobes[slot] = lobe;
+            self.b[id as usize] = sum.map(|x| x / visible.max(1e-300));
             (change, value)
         }
     }
@@ -1310,12 +1332,7 @@ fn solve_then<T>(
         .collect();
     s.with_moments = true;
     s.pull(s.h.top, None);
-    iterations += s.solve(
-        &links,
-        tolerance,
-        solver.max_iterations,
-        &mut history,
-    )?;
+    iterations += s.solve(&links, tolerance, solver.max_iterations, &mut history)?;
     progress.finish(Stage::Solve);
     let energy = s.energy();
     let checked = check(&mut s, &links);
