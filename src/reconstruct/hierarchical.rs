@@ -167,7 +167,8 @@ fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -
         let c = h.node(id);
         let flat = h.clusters[c.children as usize].normal;
         for l in solution.links_of(id) {
-            if !(l.visibility > 0.0) {
+            // Unknown (NaN) or hidden: nothing.
+            if l.visibility.is_nan() || l.visibility <= 0.0 {
                 continue;
             }
             let s = h.node(l.source);
