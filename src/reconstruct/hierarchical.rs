@@ -154,9 +154,10 @@ pub fn radiosity_at(
     out
 }
 
-/// How much more than the push gave `root` the links into the clusters just above it
-/// (up to [`NEAR_CLUSTERS`] times its radius) bring `point`: each link's light at the point,
-/// less what the push gave the root for it (see the module documentation).
+/// How much more than the push gave `root` the links from patches into the clusters just
+/// above it (up to [`NEAR_CLUSTERS`] times its radius) bring `point`: each link's light at
+/// the point, less what the push gave the root for it. (Links between two clusters are
+/// judged more strictly and carry little each; see [`crate::solve::hierarchical`].)
 fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -> [f64; 3] {
     let h = &solution.hierarchy;
     let r = h.node(root);
@@ -168,41 +169,27 @@ fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -
         let flat = h.clusters[c.children as usize].normal;
         for l in solution.links_of(id) {
             // Unknown (NaN) or hidden: nothing.
-            if l.visibility.is_nan() || l.visibility <= 0.0 {
+            if l.visibility.is_nan() || l.visibility <= 0.0 || !h.node(l.source).is_patch() {
                 continue;
             }
-            let s = h.node(l.source);
             let g = link::point_coupling(h, id, l.source);
             let at_centre = link::cluster_factor(h, id, l.source, &g);
-            let d = s.centre.as_dvec3() - point.x;
-            let distance = d.length();
-            if at_centre <= 0.0 || distance <= 0.0 {
+            if at_centre <= 0.0 {
                 continue;
             }
             // What the push gave the root: the link's factor at the cluster's centre, times
             // the root's cosine toward the source as the cluster takes it in.
-            let u = g.direction;
-            let (i_centre, i_point) = if s.is_patch() {
-                let b = solution.radiosity[l.source as usize];
-                (b, b)
-            } else {
-                let w = (-d / distance).as_vec3();
-                (
-                    solution.cluster_intensity(l.source, -u),
-                    solution.cluster_intensity(l.source, w),
-                )
-            };
             let cosine = match flat {
-                Some(n) => n.dot(u).max(0.0) as f64,
-                None => lobe::cosine(u, r.normal),
+                Some(n) => n.dot(g.direction).max(0.0) as f64,
+                None => lobe::cosine(g.direction, r.normal),
             };
-            // At the point: the same model from the point, its own cosine, scaled as the
-            // link's factor is (the correction from the clusters' parts).
-            let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source)
-                * (l.factor as f64 / at_centre);
-            let v = l.visibility as f64;
+            // At the point: the same model from the point, with its own cosine, scaled as
+            // the link's factor is (the correction from the clusters' parts).
+            let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source) / at_centre;
+            let f = (l.factor * l.visibility) as f64 * (at_point - cosine);
+            let b = solution.radiosity[l.source as usize];
             for k in 0..3 {
-                sum[k] += v * (at_point * i_point[k] - l.factor as f64 * cosine * i_centre[k]);
+                sum[k] += f * b[k];
             }
         }
         id = c.parent;
