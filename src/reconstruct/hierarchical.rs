@@ -8,7 +8,9 @@
 //! the links of every patch that contains `x` evaluated at `x` itself: the point-to-polygon
 //! kernel for patch sources (closed form, or a Gauss rule where the source is far), the
 //! point formula for cluster sources, and
-//! `H_clusters` the irradiance pushed down from the clusters above. Links found partly
+//! `H_clusters` the irradiance pushed down from the clusters above, the links from patches
+//! into the clusters just above `x`'s root taken at `x` (the points' model with `x`'s own
+//! distance and cosine) rather than at the cluster's centre. Links found partly
 //! visible cast shadow rays again from `x`, in proportion to the share `s` of the leaf's
 //! irradiance the source would bring unoccluded (`ceil(n s / 0.01)` of them, from 1 to
 //! `2n`, `n` the link's; none below `s = 0.001`, where the link's visibility serves), and
