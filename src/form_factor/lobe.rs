@@ -146,6 +146,22 @@ mod tests {
     }
 
     #[test]
+    fn one_cosine_is_what_a_lobe_of_it_gives() {
+        let u = Vec3::new(0.3, -0.5, 0.8).normalize();
+        let mut lobe = Lobe::default();
+        add_cosine(&mut lobe, u, [1.0; 3]);
+        for i in 0..=20 {
+            for j in 0..40 {
+                let n = direction(PI * i as f32 / 20.0, 2.0 * PI * j as f32 / 40.0);
+                let (one, whole) = (cosine(u, n), eval(&lobe, n)[0]);
+                assert!((one.max(0.0) - whole).abs() < 1e-6, "{one} {whole}");
+                // The expansion's value: within a tenth of the exact clamped cosine.
+                assert!((one - u.dot(n).max(0.0) as f64).abs() < 0.1, "{one}");
+            }
+        }
+    }
+
+    #[test]
     fn a_sphere_of_patches_projects_its_disc_in_every_direction() {
         // Area-uniform normals over a unit sphere: sum A max(0, n . w) = pi r^2 = pi.
         let (rings, segments) = (60, 120);

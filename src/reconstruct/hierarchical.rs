@@ -73,7 +73,8 @@ const PENUMBRA_RAYS: usize = 10;
 /// the cluster's links at its centre, with the root's cosine: the light from a wall patch at
 /// a floor point beside the wall falls to nothing at the wall (the patch sees it edge-on),
 /// which the root's one value misses. Closed cube, against `B = E / (1 - rho)`: the worst
-/// display vertex 3.9 % to 2.7 %, 3.6 % to 3.7 % reaching four times the radius.
+/// display vertex 9.5 % to 3.7 % (3.6 % reaching four times the radius; every cluster
+/// above the root took seven times the links and made `room-10k` worse).
 const NEAR_CLUSTERS: f32 = 2.0;
 
 /// A point on a surface.

@@ -26,8 +26,8 @@
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
 //!   bounding spheres, relative to the receiver's radiosity (a cluster's mean over its
 //!   patches) where either end is a patch, and to a tenth of the scene's mean emitted
-//!   radiosity between two clusters. The link's factor, the ends taken as points, is corrected by the same
-//!   model over the larger end's parts two levels down. It knows nothing of which way the
+//!   radiosity between two clusters. The link's factor, the ends taken as points, is
+//!   corrected by the same model over the larger end's parts two levels down. It knows nothing of which way the
 //!   ends' patches face, so a link whose shadow rays drew no pair of points facing each
 //!   other (two sides of a sphere) is dropped.
 //!
