@@ -28,11 +28,10 @@ use crate::form_factor::link::{self, Link};
 use crate::form_factor::lobe;
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{clear_toward, kernel, shoot};
-use crate::mesh::hierarchy::{axis_weights, NodeId, NO_NODE};
+use crate::mesh::hierarchy::{NodeId, NO_NODE};
 use crate::solve::hierarchical::{max3, HierarchicalSolution, MORE_RAYS};
 use crate::visibility::Visibility;
 use glam::DVec3;
-use std::f64::consts::PI;
 
 /// Sources nearer the point than this many times their radius take their variation from
 /// their children's radiosity and moments rather than from their own moment.
@@ -227,29 +226,23 @@ impl Gather<'_> {
             self.patch(l.source, l.visibility);
             return;
         }
-        let u = s.centre.as_dvec3() - point.x;
-        let d2 = u.length_squared();
-        let cos = point.normal.dot(u) / d2.sqrt();
-        if cos <= 0.0 {
-            return;
-        }
-        let w = (-u / d2.sqrt()).as_vec3();
-        let i = solution.cluster_intensity(l.source, w);
         // The solver's model, the cluster seen as a disk of its projected area, at the
         // point; scaled as the link's factor is at the receiver's centre, which carries the
         // correction from the clusters' parts.
         let h = &solution.hierarchy;
-        let disk = link::projected_area(h, l.source, w, &axis_weights(w)) as f64;
-        let model = |cos: f64, d2: f64| cos / (PI * d2 + disk);
-        let r = h.node(l.receiver);
-        let ur = s.centre.as_dvec3() - r.centre.as_dvec3();
-        let (dr2, cos_r) = (ur.length_squared(), r.normal.as_dvec3().dot(ur));
-        let at_point = model(cos, d2);
-        let f = if cos_r > 0.0 {
-            at_point * l.factor as f64 / model(cos_r / dr2.sqrt(), dr2)
+        let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source);
+        if at_point <= 0.0 {
+            return;
+        }
+        let g = link::point_coupling(h, l.receiver, l.source);
+        let at_centre = link::cluster_factor(h, l.receiver, l.source, &g);
+        let f = if at_centre > 0.0 {
+            at_point * l.factor as f64 / at_centre
         } else {
             at_point
         };
+        let w = (point.x - s.centre.as_dvec3()).normalize().as_vec3();
+        let i = solution.cluster_intensity(l.source, w);
         let f = l.visibility as f64 * f;
         for k in 0..3 {
             self.irradiance[k] += f * i[k];
