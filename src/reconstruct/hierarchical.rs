@@ -187,8 +187,8 @@ fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -
             };
             // At the point: the same model from the point, with its own cosine, scaled as
             // the link's factor is (the correction from the clusters' parts).
-            let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source) / at_centre;
-            let f = (l.factor * l.visibility) as f64 * (at_point - cosine);
+            let ratio = link::cluster_factor_at(h, point.x, point.normal, l.source) / at_centre;
+            let f = (l.factor * l.visibility) as f64 * (ratio - cosine);
             let b = solution.radiosity[l.source as usize];
             for k in 0..3 {
                 sum[k] += f * b[k];

@@ -27,9 +27,9 @@
 //!   bounding spheres, relative to the receiver's radiosity (a cluster's mean over its
 //!   patches) where either end is a patch, and to a tenth of the scene's mean emitted
 //!   radiosity between two clusters. The link's factor, the ends taken as points, is
-//!   corrected by the same model over the larger end's parts two levels down. It knows nothing of which way the
-//!   ends' patches face, so a link whose shadow rays drew no pair of points facing each
-//!   other (two sides of a sphere) is dropped.
+//!   corrected by the same model over the larger end's parts two levels down. It knows
+//!   nothing of which way the ends' patches face, so a link whose shadow rays drew no pair
+//!   of points facing each other (two sides of a sphere) is dropped.
 //!
 //! Two parts of one convex surface (a sphere's) see nothing of each other, so they are
 //! never linked, and a cluster of one convex surface has no links among its parts. (Their
@@ -369,7 +369,8 @@ impl<'a> Solver<'a> {
     }
 
     /// Whether a link that may misplace `power` (W) at receiver `r` is too coarse: the
-    /// radiosity error `power / A_R`, relative to the receiver's own radiosity (at least a
+    /// radiosity error `power / A_R`, relative to the receiver's own radiosity (a cluster's
+    /// mean over its patches; at least a
     /// tenth of the scene's mean emitted radiosity `B_ref`, so that black or unlit
     /// receivers stay finite), weighted by `sqrt(A_R / A_total)`, above the link
     /// tolerance. Relative, because dark regions are looked at as closely as bright ones;
@@ -377,12 +378,7 @@ impl<'a> Solver<'a> {
     /// links (plain power, `A_R`, lets small receivers be badly wrong; plain radiosity,
     /// `A_R^0`, spends links on them).
     fn too_large(&self, power: f64, r: NodeId) -> bool {
-        let own = if self.h.node(r).is_patch() {
-            max3(self.b[r as usize])
-        } else {
-            0.0
-        };
-        self.too_large_against(power, r, own)
+        self.too_large_against(power, r, max3(self.b[r as usize]))
     }
 
     /// [`Solver::too_large`] with the receiver's radiosity taken as `own`, W/m^2.
@@ -679,12 +675,12 @@ impl<'a> Solver<'a> {
         // the source is a patch. Between two clusters it stays judged against a tenth of the
         // scene's mean: a non-flat source's order-two lobe is 2 to 5 % off, and links that
         // carry much of it put the closed cube's furnace 1.5 % high (against 0.14 %).
-        let own = if rn.is_patch() || sn.is_patch() {
-            max3(self.b[r as usize])
+        let too_large = if rn.is_patch() || sn.is_patch() {
+            self.too_large(bound, r)
         } else {
-            0.0
+            self.too_large_against(bound, r, 0.0)
         };
-        if self.too_large_against(bound, r, own) && self.split_either(r, s, larger_first, stack) {
+        if too_large && self.split_either(r, s, larger_first, stack) {
             return true;
         }
         let mut visibility = old.map_or(UNKNOWN, |l| l.visibility);
