@@ -433,10 +433,7 @@ pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) 
             h.area_prefix[roots.end as usize],
         );
         let target = lo + rng.next_f64() * (hi - lo);
-        // The last root whose running area starts at or below the target.
-        let slice = &h.area_prefix[roots.start as usize + 1..roots.end as usize];
-        let k = roots.start as usize + slice.partition_point(|&a| a <= target);
-        n = h.node(k.min(roots.end as usize - 1) as NodeId);
+        n = h.node(h.root_at_area(roots.clone(), target));
     }
     let (c, len) = n.corners_f64();
     let p = sample::map_to_element(&c[..len], rng.next_f64(), rng.next_f64());

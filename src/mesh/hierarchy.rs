@@ -197,6 +197,12 @@ pub struct Hierarchy {
     /// Running area of the patch roots, in id order, for area-weighted sampling of a
     /// cluster's surfaces: root `k` spans `area_prefix[k]..area_prefix[k + 1]`.
     pub area_prefix: Vec<f64>,
+    /// For each of as many equal steps of the roots' running area as there are roots, the
+    /// root that the step starts in (Chen and Asau's guide table): the root holding a given
+    /// running area then lies between two neighbouring entries, most often the same one, so
+    /// that finding it reads a cache line or two of [`Hierarchy::area_prefix`] rather than
+    /// a binary search's dozen.
+    area_guide: Vec<u32>,
     /// Patch roots of each input polygon: `polygon_roots[root_start[p]..root_start[p + 1]]`.
     root_start: Vec<u32>,
     polygon_roots: Vec<NodeId>,
@@ -295,6 +301,7 @@ impl Hierarchy {
             top: NO_NODE,
             polygon_roots: Vec::new(),
             area_prefix: Vec::new(),
+            area_guide: Vec::new(),
             root_start,
             surface_of: scene.polygons.iter().map(|p| p.surface).collect(),
             convex: Vec::new(),
@@ -311,6 +318,7 @@ impl Hierarchy {
             sum += n.area as f64;
             h.area_prefix.push(sum);
         }
+        h.area_guide = guide(&h.area_prefix);
         h.convex = h.convex_surfaces(scene.surfaces.len());
         h
     }
@@ -466,6 +474,33 @@ impl Hierarchy {
                 a.total_cmp(&b)
             });
         }
+        // Numbered before its children (pre-order), so that the solver's walks from the top
+        // read the clusters and their nodes in memory order.
+        let (id, slot) = (self.nodes.len() as NodeId, self.clusters.len());
+        self.nodes.push(Node {
+            kind: Kind::Cluster,
+            parent: NO_NODE,
+            children: slot as u32,
+            corners: [Vec3::ZERO; 4],
+            len: 0,
+            depth: 0,
+            polygon: 0,
+            material: 0,
+            normal: Vec3::ZERO,
+            centre: Vec3::ZERO,
+            radius: 0.0,
+            area: 0.0,
+        });
+        self.clusters.push(Cluster {
+            children: [NO_NODE; 2],
+            roots: start as u32..end as u32,
+            projected: [0.0; 6],
+            max_reflectance: [0.0; 3],
+            normal: None,
+            surface: None,
+            lo: Vec3::ZERO,
+            hi: Vec3::ZERO,
+        });
         let left = self.build_clusters(scene, order, start, mid);
         let right = self.build_clusters(scene, order, mid, end);
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
@@ -506,7 +541,6 @@ impl Hierarchy {
             }
         }
         let centre = (lo + hi) / 2.0;
-        let id = self.nodes.len() as NodeId;
         // Flat when every patch below is within FLAT_COS of the first one's normal.
         let normal = match normals {
             [Some(a), Some(_)] => {
@@ -521,7 +555,7 @@ impl Hierarchy {
             [Some(a), Some(b)] if a == b => Some(a),
             _ => None,
         };
-        self.clusters.push(Cluster {
+        self.clusters[slot] = Cluster {
             children: [left, right],
             surface,
             roots: start as u32..end as u32,
@@ -530,21 +564,11 @@ impl Hierarchy {
             normal,
             lo,
             hi,
-        });
-        self.nodes.push(Node {
-            kind: Kind::Cluster,
-            parent: NO_NODE,
-            children: (self.clusters.len() - 1) as u32,
-            corners: [Vec3::ZERO; 4],
-            len: 0,
-            depth: 0,
-            polygon: 0,
-            material: 0,
-            normal: Vec3::ZERO,
-            centre,
-            radius: (hi - lo).length() / 2.0,
-            area,
-        });
+        };
+        let node = &mut self.nodes[id as usize];
+        node.centre = centre;
+        node.radius = (hi - lo).length() / 2.0;
+        node.area = area;
         self.nodes[left as usize].parent = id;
         self.nodes[right as usize].parent = id;
         id
@@ -596,6 +620,27 @@ impl Hierarchy {
     /// Number of patch roots.
     pub fn root_count(&self) -> usize {
         self.polygon_roots.len()
+    }
+
+    /// The root among `roots` whose share of the running area holds `t` (from
+    /// [`Hierarchy::area_prefix`]): the last whose running area starts at or below `t`.
+    pub fn root_at_area(&self, roots: Range<u32>, t: f64) -> NodeId {
+        let prefix = &self.area_prefix;
+        let count = self.area_guide.len().saturating_sub(1);
+        let last_in = roots.end as usize - 1;
+        if count > 0 && prefix[count] > 0.0 && t >= 0.0 {
+            let step = ((t / prefix[count] * count as f64) as usize).min(count - 1);
+            let (lo, hi) = (self.area_guide[step], self.area_guide[step + 1]);
+            // The last root from `lo` to `hi` that starts at or below `t`; rounding in the
+            // step can put it outside, which the check catches.
+            let (lo, hi) = (lo as usize, hi as usize);
+            let k = lo + prefix[lo + 1..=hi].partition_point(|&a| a <= t);
+            if prefix[k] <= t && (k + 1 == count || prefix[k + 1] > t) {
+                return k.clamp(roots.start as usize, last_in) as NodeId;
+            }
+        }
+        let slice = &prefix[roots.start as usize + 1..roots.end as usize];
+        (roots.start as usize + slice.partition_point(|&a| a <= t)).min(last_in) as NodeId
     }
 
     /// Splits an unsplit patch into four; returns the first child.
@@ -718,9 +763,29 @@ impl Hierarchy {
             + self.clusters.capacity() * std::mem::size_of::<Cluster>()
             + self.polygon_roots.capacity() * 4
             + self.area_prefix.capacity() * 8
+            + self.area_guide.capacity() * 4
             + self.surface_of.capacity() * 4
             + self.convex.capacity()) as u64
     }
+}
+
+/// The guide table of running areas `prefix` (see [`Hierarchy::area_prefix`]): entry `j`
+/// is the last root whose running area starts at or below `j / n` of the total, `n` the
+/// roots, and one more entry closes it.
+fn guide(prefix: &[f64]) -> Vec<u32> {
+    let count = prefix.len().saturating_sub(1);
+    let total = prefix.last().copied().unwrap_or(0.0);
+    let mut out = Vec::with_capacity(count + 1);
+    let mut k = 0;
+    for j in 0..count {
+        let x = j as f64 / count as f64 * total;
+        while k + 1 < count && prefix[k + 1] <= x {
+            k += 1;
+        }
+        out.push(k as u32);
+    }
+    out.push(count.saturating_sub(1) as u32);
+    out
 }
 
 /// Children of a node.
@@ -781,6 +846,40 @@ mod tests {
         // Projected areas: the red and green walls face each other, and the blocks' sides
         // cancel, so as much area faces +x as -x.
         assert!((c.projected[0] - c.projected[1]).abs() < 0.05 * c.projected[0]);
+    }
+
+    #[test]
+    fn clusters_come_before_their_children_and_area_draws_find_the_searched_root() {
+        // A room's roots range over four orders of magnitude in area (walls, furniture,
+        // small objects), which is what spreads a guide table's entries unevenly.
+        let scene = crate::scene::generate::room(2000);
+        let h = Hierarchy::new(&scene);
+        let mut rng = crate::form_factor::sample::Rng::for_pair(7, 0, 0);
+        for c in &h.clusters {
+            let id = h.node(c.children[0]).parent;
+            assert!(c
+                .children
+                .iter()
+                .all(|&k| k > id || (k as usize) < h.root_count()));
+            let (lo, hi) = (
+                h.area_prefix[c.roots.start as usize],
+                h.area_prefix[c.roots.end as usize],
+            );
+            // Both ends, and draws between them.
+            let targets = [lo, hi]
+                .into_iter()
+                .chain((0..8).map(|_| lo + rng.next_f64() * (hi - lo)));
+            for t in targets {
+                let slice = &h.area_prefix[c.roots.start as usize + 1..c.roots.end as usize];
+                let searched = (c.roots.start as usize + slice.partition_point(|&a| a <= t))
+                    .min(c.roots.end as usize - 1);
+                assert_eq!(
+                    h.root_at_area(c.roots.clone(), t),
+                    searched as NodeId,
+                    "{t}"
+                );
+            }
+        }
     }
 
     /// The unit square and a sphere of 400 triangles (radius 1 about (0, 0, 3)), whose faces
