@@ -197,12 +197,6 @@ pub struct Hierarchy {
     /// Running area of the patch roots, in id order, for area-weighted sampling of a
     /// cluster's surfaces: root `k` spans `area_prefix[k]..area_prefix[k + 1]`.
     pub area_prefix: Vec<f64>,
-    /// For each of as many equal steps of the roots' running area as there are roots, the
-    /// root that the step starts in (Chen and Asau's guide table): the root holding a given
-    /// running area then lies between two neighbouring entries, most often the same one, so
-    /// that finding it reads a cache line or two of [`Hierarchy::area_prefix`] rather than
-    /// a binary search's dozen.
-    area_guide: Vec<u32>,
     /// Patch roots of each input polygon: `polygon_roots[root_start[p]..root_start[p + 1]]`.
     root_start: Vec<u32>,
     polygon_roots: Vec<NodeId>,
@@ -301,7 +295,6 @@ impl Hierarchy {
             top: NO_NODE,
             polygon_roots: Vec::new(),
             area_prefix: Vec::new(),
-            area_guide: Vec::new(),
             root_start,
             surface_of: scene.polygons.iter().map(|p| p.surface).collect(),
             convex: Vec::new(),
@@ -318,7 +311,6 @@ impl Hierarchy {
             sum += n.area as f64;
             h.area_prefix.push(sum);
         }
-        h.area_guide = guide(&h.area_prefix);
         h.convex = h.convex_surfaces(scene.surfaces.len());
         h
     }
@@ -626,19 +618,7 @@ impl Hierarchy {
     /// [`Hierarchy::area_prefix`]): the last whose running area starts at or below `t`.
     pub fn root_at_area(&self, roots: Range<u32>, t: f64) -> NodeId {
         let prefix = &self.area_prefix;
-        let count = self.area_guide.len().saturating_sub(1);
         let last_in = roots.end as usize - 1;
-        if count > 0 && prefix[count] > 0.0 && t >= 0.0 {
-            let step = ((t / prefix[count] * count as f64) as usize).min(count - 1);
-            let (lo, hi) = (self.area_guide[step], self.area_guide[step + 1]);
-            // The last root from `lo` to `hi` that starts at or below `t`; rounding in the
-            // step can put it outside, which the check catches.
-            let (lo, hi) = (lo as usize, hi as usize);
-            let k = lo + prefix[lo + 1..=hi].partition_point(|&a| a <= t);
-            if prefix[k] <= t && (k + 1 == count || prefix[k + 1] > t) {
-                return k.clamp(roots.start as usize, last_in) as NodeId;
-            }
-        }
         let slice = &prefix[roots.start as usize + 1..roots.end as usize];
         (roots.start as usize + slice.partition_point(|&a| a <= t)).min(last_in) as NodeId
     }
@@ -763,29 +743,9 @@ impl Hierarchy {
             + self.clusters.capacity() * std::mem::size_of::<Cluster>()
             + self.polygon_roots.capacity() * 4
             + self.area_prefix.capacity() * 8
-            + self.area_guide.capacity() * 4
             + self.surface_of.capacity() * 4
             + self.convex.capacity()) as u64
     }
-}
-
-/// The guide table of running areas `prefix` (see [`Hierarchy::area_prefix`]): entry `j`
-/// is the last root whose running area starts at or below `j / n` of the total, `n` the
-/// roots, and one more entry closes it.
-fn guide(prefix: &[f64]) -> Vec<u32> {
-    let count = prefix.len().saturating_sub(1);
-    let total = prefix.last().copied().unwrap_or(0.0);
-    let mut out = Vec::with_capacity(count + 1);
-    let mut k = 0;
-    for j in 0..count {
-        let x = j as f64 / count as f64 * total;
-        while k + 1 < count && prefix[k + 1] <= x {
-            k += 1;
-        }
-        out.push(k as u32);
-    }
-    out.push(count.saturating_sub(1) as u32);
-    out
 }
 
 /// Children of a node.
@@ -849,9 +809,8 @@ mod tests {
     }
 
     #[test]
-    fn clusters_come_before_their_children_and_area_draws_find_the_searched_root() {
-        // A room's roots range over four orders of magnitude in area (walls, furniture,
-        // small objects), which is what spreads a guide table's entries unevenly.
+    fn clusters_come_before_their_children_and_area_draws_fall_in_their_roots_share() {
+        // A room: roots of many sizes (walls, furniture, small objects).
         let scene = crate::scene::generate::room(2000);
         let h = Hierarchy::new(&scene);
         let mut rng = crate::form_factor::sample::Rng::for_pair(7, 0, 0);
@@ -865,18 +824,17 @@ mod tests {
                 h.area_prefix[c.roots.start as usize],
                 h.area_prefix[c.roots.end as usize],
             );
-            // Both ends, and draws between them.
+            // Both ends, and draws between them: each falls in its root's share.
             let targets = [lo, hi]
                 .into_iter()
                 .chain((0..8).map(|_| lo + rng.next_f64() * (hi - lo)));
             for t in targets {
-                let slice = &h.area_prefix[c.roots.start as usize + 1..c.roots.end as usize];
-                let searched = (c.roots.start as usize + slice.partition_point(|&a| a <= t))
-                    .min(c.roots.end as usize - 1);
-                assert_eq!(
-                    h.root_at_area(c.roots.clone(), t),
-                    searched as NodeId,
-                    "{t}"
+                let k = h.root_at_area(c.roots.clone(), t);
+                assert!(c.roots.contains(&k));
+                let (a, b) = (h.area_prefix[k as usize], h.area_prefix[k as usize + 1]);
+                assert!(
+                    a <= t && (t < b || k + 1 == c.roots.end),
+                    "{t} outside {a}..{b}"
                 );
             }
         }
