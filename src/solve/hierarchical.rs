@@ -117,7 +117,10 @@ const MAX_DEPTH: u8 = 20;
 /// Share of the links a refinement pass may change and still end the refinement: what
 /// changes last are links near the threshold flipping as B settles, at no measurable gain
 /// (`room-10k`: the same probe error, 18 % less time than refining until nothing changes).
-const SETTLED: f64 = 0.01;
+/// The changes fall about tenfold a pass: at 5 % rather than 1 % the rooms stop a pass
+/// sooner (`room-100k` after 3.1 %, its next pass changing 0.1 %: 0.976x the time, its
+/// display vertices 0.05 % RMS apart; `room-10k` 0.007 %), the Cornell box as before.
+const SETTLED: f64 = 0.05;
 
 /// How far, relative to its radiosity, a split source's children may differ from it and
 /// still be gathered from as one.
