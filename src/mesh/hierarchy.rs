@@ -94,7 +94,7 @@ impl Node {
 }
 
 /// What a cluster holds.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Cluster {
     /// The two children (patch roots or clusters).
     pub children: [NodeId; 2],
@@ -483,16 +483,8 @@ impl Hierarchy {
             radius: 0.0,
             area: 0.0,
         });
-        self.clusters.push(Cluster {
-            children: [NO_NODE; 2],
-            roots: start as u32..end as u32,
-            projected: [0.0; 6],
-            max_reflectance: [0.0; 3],
-            normal: None,
-            surface: None,
-            lo: Vec3::ZERO,
-            hi: Vec3::ZERO,
-        });
+        // Filled in once the children are built.
+        self.clusters.push(Cluster::default());
         let left = self.build_clusters(scene, order, start, mid);
         let right = self.build_clusters(scene, order, mid, end);
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
