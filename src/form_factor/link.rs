@@ -20,7 +20,7 @@
 //! distance between the nodes' bounding spheres and directions widened by their angular
 //! size, so a cluster link is only accepted where the whole power it could carry is small.
 //! The points' model is then corrected by the same model over the larger end's parts
-//! ([`refined_cluster_factor`]): a cluster's centre lies off its surfaces.
+//! ([`parts_correction`]): a cluster's centre lies off its surfaces.
 
 use super::kernel;
 use super::sample::{self, Rng};
@@ -45,11 +45,20 @@ pub struct Link {
     pub factor: f32,
     /// Fraction of shadow rays that arrived, or [`UNKNOWN`].
     pub visibility: f32,
-    /// Patches: receiver area times the kernel's spread over the receiver, m^2.
+    /// Patches: receiver area times the kernel's spread over the receiver, m^2. Links with
+    /// a cluster end: the correction from the clusters' parts that `factor` carries
+    /// ([`Link::correction`]).
     pub spread: f32,
 }
 
 impl Link {
+    /// Links with a cluster end: the ratio of `factor` to the points' model between the
+    /// ends' centres ([`parts_correction`]), by which the display scales the model at its
+    /// points.
+    pub fn correction(&self) -> f64 {
+        self.spread as f64
+    }
+
     /// The coupling with visibility (0 while visibility is unknown).
     pub fn coupling(&self) -> f32 {
         if self.visibility.is_nan() {
@@ -384,22 +393,20 @@ fn parts(h: &Hierarchy, id: NodeId) -> ([NodeId; 4], usize) {
 /// way (beyond, the two disagree about which way the surfaces face, not how far they are).
 pub const MOST_CORRECTION: f64 = 2.0;
 
-/// [`cluster_factor`], with the points' model of the whole corrected by that of its parts:
-/// scaled by the ratio of the unit-radiosity transfer summed over the larger end's descendants
-/// two levels down to the whole's. A cluster's centre lies off its surfaces (inside
-/// a room's corner, between a table's top and legs), and the point model from there is off
-/// by several per cent at the distances where the oracle accepts a link, always the same
-/// way for a concave group; the parts' centres lie nearer their surfaces. The radiosity is
-/// still taken from the whole (its lobe), so this corrects the geometry only. Where the
-/// parts' spheres overlap or the ratio passes [`MOST_CORRECTION`], the parts' model is no
-/// better than the whole's, and the plain factor stands.
-pub fn refined_cluster_factor(h: &Hierarchy, r: NodeId, s: NodeId, g: &PointCoupling) -> f64 {
-    let factor = cluster_factor(h, r, s, g);
-    let ratio = parts_ratio(h, r, s).unwrap_or(1.0);
-    factor * ratio
+/// How the points' model of a cluster link ([`cluster_factor`]) is corrected by that of its
+/// parts: the ratio of the unit-radiosity transfer summed over the larger end's descendants
+/// two levels down to the whole's, by which the link's factor is scaled. A cluster's centre
+/// lies off its surfaces (inside a room's corner, between a table's top and legs), and the
+/// point model from there is off by several per cent at the distances where the oracle
+/// accepts a link, always the same way for a concave group; the parts' centres lie nearer
+/// their surfaces. The radiosity is still taken from the whole (its lobe), so this corrects
+/// the geometry only. Where the parts' spheres overlap or the ratio passes
+/// [`MOST_CORRECTION`], the parts' model is no better than the whole's, and the ratio is 1.
+pub fn parts_correction(h: &Hierarchy, r: NodeId, s: NodeId) -> f64 {
+    parts_ratio(h, r, s).unwrap_or(1.0)
 }
 
-/// The ratio of [`refined_cluster_factor`], where it applies.
+/// The ratio of [`parts_correction`], where it applies.
 fn parts_ratio(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<f64> {
     let whole = unit_transfer(h, r, s)?;
     // The larger end's parts: the smaller end's offset matters less, and both ends' parts
@@ -914,7 +921,7 @@ mod tests {
         let w = -g.direction;
         let seen = projected_area(&h, corner, w, &axis_weights(w)) as f64;
         let plain = cluster_factor(&h, panel, corner, &g) * seen;
-        let refined = refined_cluster_factor(&h, panel, corner, &g) * seen;
+        let refined = plain * parts_correction(&h, panel, corner);
         // Measured: the whole's model +9.0 %, its parts' -0.5 %.
         assert!(plain / exact - 1.0 > 0.05, "{plain} vs {exact}");
         assert!(

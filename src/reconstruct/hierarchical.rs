@@ -31,7 +31,7 @@ use crate::form_factor::{clear_toward, kernel, shoot};
 use crate::mesh::hierarchy::{NodeId, NO_NODE};
 use crate::solve::hierarchical::{max3, HierarchicalSolution, MORE_RAYS};
 use crate::visibility::Visibility;
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 
 /// Sources nearer the point than this many times their radius take their variation from
 /// their children's radiosity and moments rather than from their own moment.
@@ -174,21 +174,20 @@ fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -
             if l.visibility.is_nan() || l.visibility <= 0.0 || !h.node(l.source).is_patch() {
                 continue;
             }
-            let g = link::point_coupling(h, id, l.source);
-            let at_centre = link::cluster_factor(h, id, l.source, &g);
-            if at_centre <= 0.0 {
+            if l.factor <= 0.0 {
                 continue;
             }
             // What the push gave the root: the link's factor at the cluster's centre, times
             // the root's cosine toward the source as the cluster takes it in.
+            let u = (h.node(l.source).centre - c.centre).normalize_or(Vec3::Z);
             let cosine = match flat {
-                Some(n) => n.dot(g.direction).max(0.0) as f64,
-                None => lobe::cosine(g.direction, r.normal),
+                Some(n) => n.dot(u).max(0.0) as f64,
+                None => lobe::cosine(u, r.normal),
             };
-            // At the point: the same model from the point, with its own cosine, scaled as
-            // the link's factor is (the correction from the clusters' parts).
-            let ratio = link::cluster_factor_at(h, point.x, point.normal, l.source) / at_centre;
-            let f = (l.factor * l.visibility) as f64 * (ratio - cosine);
+            // At the point: the same model from the point, with its own cosine, corrected
+            // as the link's factor is (from the clusters' parts).
+            let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source);
+            let f = l.visibility as f64 * (l.correction() * at_point - l.factor as f64 * cosine);
             let b = solution.radiosity[l.source as usize];
             for k in 0..3 {
                 sum[k] += f * b[k];
@@ -227,23 +226,15 @@ impl Gather<'_> {
             return;
         }
         // The solver's model, the cluster seen as a disk of its projected area, at the
-        // point; scaled as the link's factor is at the receiver's centre, which carries the
-        // correction from the clusters' parts.
+        // point, with the link's correction from the clusters' parts.
         let h = &solution.hierarchy;
         let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source);
         if at_point <= 0.0 {
             return;
         }
-        let g = link::point_coupling(h, l.receiver, l.source);
-        let at_centre = link::cluster_factor(h, l.receiver, l.source, &g);
-        let f = if at_centre > 0.0 {
-            at_point * l.factor as f64 / at_centre
-        } else {
-            at_point
-        };
         let w = (point.x - s.centre.as_dvec3()).normalize().as_vec3();
         let i = solution.cluster_intensity(l.source, w);
-        let f = l.visibility as f64 * f;
+        let f = l.visibility as f64 * l.correction() * at_point;
         for k in 0..3 {
             self.irradiance[k] += f * i[k];
         }

@@ -697,16 +697,20 @@ impl<'a> Solver<'a> {
         }
         // The factor (its parts' model) only for links kept: most that are dropped are
         // pairs whose rays found no facing points.
-        let factor = match old {
-            Some(l) => l.factor,
-            None => link::refined_cluster_factor(&self.h, r, s, &g) as f32,
+        let (factor, correction) = match old {
+            Some(l) => (l.factor, l.spread),
+            None => {
+                let correction = link::parts_correction(&self.h, r, s);
+                let factor = link::cluster_factor(&self.h, r, s, &g) * correction;
+                (factor as f32, correction as f32)
+            }
         };
         out.push(Link {
             receiver: r,
             source: s,
             factor,
             visibility,
-            spread: 0.0,
+            spread: correction,
         });
         changed
     }
