@@ -347,7 +347,7 @@ fn points_factor(h: &Hierarchy, u: Vec3, distance: f64, normal: Option<Vec3>, s:
     f
 }
 
-/// Levels below a cluster end that [`refined_cluster_factor`] takes its parts from (each
+/// Levels below a cluster end that [`parts_correction`] takes its parts from (each
 /// cluster has two children, so at most four parts).
 const REFINED_LEVELS: u32 = 2;
 
