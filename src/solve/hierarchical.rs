@@ -1480,4 +1480,48 @@ mod tests {
             );
         }
     }
+
+    #[test]
+    fn cluster_links_carry_the_parts_correction_of_their_factor() {
+        // The display scales its points' model by the correction a link keeps: it must be
+        // the ratio of the link's factor to the model between the ends' centres.
+        let scene = generate::room(1_000);
+        let triangles = crate::pipeline::scene_triangles(&scene);
+        let visibility =
+            Visibility::new(&triangles, crate::visibility::Backend::Auto).expect("a ray caster");
+        let (solution, _, _) = solve_then(
+            &scene,
+            &visibility,
+            &HierarchicalSettings::default(),
+            &SolverSettings::default(),
+            &Progress::none(),
+            |_, _| (),
+        )
+        .expect("the room solves");
+        let h = &solution.hierarchy;
+        let (mut with_clusters, mut corrected) = (0, 0);
+        for l in &solution.links {
+            if h.node(l.receiver).is_patch() && h.node(l.source).is_patch() {
+                continue;
+            }
+            with_clusters += 1;
+            let c = l.correction();
+            assert!(
+                (1.0 / link::MOST_CORRECTION..=link::MOST_CORRECTION).contains(&c),
+                "{l:?}"
+            );
+            corrected += usize::from(c != 1.0);
+            let g = link::point_coupling(h, l.receiver, l.source);
+            let model = link::cluster_factor(h, l.receiver, l.source, &g) * c;
+            assert!(
+                (l.factor as f64 - model).abs() <= 1e-6 * model.max(1e-30),
+                "{l:?}: {model}"
+            );
+        }
+        // Measured: 26.8 k of the 41.8 k links with a cluster end are corrected.
+        assert!(
+            corrected * 2 > with_clusters,
+            "{corrected} of {with_clusters}"
+        );
+    }
 }
