@@ -31,7 +31,7 @@ use crate::form_factor::{clear_toward, kernel, shoot};
 use crate::mesh::hierarchy::{NodeId, NO_NODE};
 use crate::solve::hierarchical::{max3, HierarchicalSolution, MORE_RAYS};
 use crate::visibility::Visibility;
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 
 /// Sources nearer the point than this many times their radius take their variation from
 /// their children's radiosity and moments rather than from their own moment.
@@ -179,7 +179,7 @@ fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -
             }
             // What the push gave the root: the link's factor at the cluster's centre, times
             // the root's cosine toward the source as the cluster takes it in.
-            let u = (h.node(l.source).centre - c.centre).normalize_or(Vec3::Z);
+            let u = link::point_coupling(h, id, l.source).direction;
             let cosine = match flat {
                 Some(n) => n.dot(u).max(0.0) as f64,
                 None => lobe::cosine(u, r.normal),

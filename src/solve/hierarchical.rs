@@ -1448,22 +1448,31 @@ mod tests {
     use super::*;
     use crate::scene::generate;
 
-    #[test]
-    fn the_light_of_every_material_arrives_somewhere_in_the_closed_room() {
-        let scene = generate::room(10_000);
-        let triangles = crate::pipeline::scene_triangles(&scene);
+    /// A generated room of about `triangles` triangles, solved at the default settings,
+    /// with what `check` finds in the converged solver.
+    fn solved_room<T>(
+        triangles: usize,
+        check: impl FnOnce(&mut Solver, &[Link]) -> T,
+    ) -> (Scene, HierarchicalSolution, T) {
+        let scene = generate::room(triangles);
+        let soup = crate::pipeline::scene_triangles(&scene);
         let visibility =
-            Visibility::new(&triangles, crate::visibility::Backend::Auto).expect("a ray caster");
-        let settings = HierarchicalSettings::default();
-        let (_, _, shares) = solve_then(
+            Visibility::new(&soup, crate::visibility::Backend::Auto).expect("a ray caster");
+        let (solution, _, found) = solve_then(
             &scene,
             &visibility,
-            &settings,
+            &HierarchicalSettings::default(),
             &SolverSettings::default(),
             &Progress::none(),
-            |s, links| s.delivered(links),
+            check,
         )
         .expect("the room solves");
+        (scene, solution, found)
+    }
+
+    #[test]
+    fn the_light_of_every_material_arrives_somewhere_in_the_closed_room() {
+        let (scene, _, shares) = solved_room(10_000, |s, links| s.delivered(links));
         for (m, share) in scene.materials.iter().zip(&shares) {
             // Measured, seed 1: walls and ceiling 0.983 (the ceiling behind the light
             // panels sends its light into their black backs, 1.6 % of that material's
@@ -1485,19 +1494,7 @@ mod tests {
     fn cluster_links_carry_the_parts_correction_of_their_factor() {
         // The display scales its points' model by the correction a link keeps: it must be
         // the ratio of the link's factor to the model between the ends' centres.
-        let scene = generate::room(1_000);
-        let triangles = crate::pipeline::scene_triangles(&scene);
-        let visibility =
-            Visibility::new(&triangles, crate::visibility::Backend::Auto).expect("a ray caster");
-        let (solution, _, _) = solve_then(
-            &scene,
-            &visibility,
-            &HierarchicalSettings::default(),
-            &SolverSettings::default(),
-            &Progress::none(),
-            |_, _| (),
-        )
-        .expect("the room solves");
+        let (_, solution, ()) = solved_room(1_000, |_, _| ());
         let h = &solution.hierarchy;
         let (mut with_clusters, mut corrected) = (0, 0);
         for l in &solution.links {
