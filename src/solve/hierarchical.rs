@@ -114,6 +114,14 @@ const CONTACT: f64 = 10.0;
 /// Deepest quadtree level below an input polygon.
 const MAX_DEPTH: u8 = 20;
 
+/// Relative residual to which the sweeps between refinement passes solve. The oracle needs
+/// B only to about a percent: a B that close moves few of its decisions, and the final solve
+/// goes on from where these sweeps stop. Against 1e-3: `room-100k` 13 sweeps rather than 18
+/// (solve 1.10 s against 1.43 s), its links within 0.4 %; `room-10k` against a tight
+/// solution 4.455, 4.407, 4.272 % against 4.457, 4.407, 4.275 % (seeds 1 to 3); Cornell
+/// box, sixteen seeds, 1.013 % against 1.016 % mean probe error.
+const BETWEEN_PASSES: f64 = 1e-2;
+
 /// Share of the links a refinement pass may change and still end the refinement: what
 /// changes last are links near the threshold flipping as B settles, at no measurable gain
 /// (`room-10k`: the same probe error, 18 % less time than refining until nothing changes).
@@ -1293,7 +1301,7 @@ fn solve_then<T>(
     let (mut links, _) = s.refine(Vec::new());
     s.mark_buried(&links);
     refine_seconds += t.elapsed().as_secs_f64();
-    let coarse = tolerance.max(1e-3);
+    let coarse = tolerance.max(BETWEEN_PASSES);
     let mut passes = 1;
     loop {
         let sweeps = s.solve(&links, coarse, solver.max_iterations, &mut history)?;
