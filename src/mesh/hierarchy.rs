@@ -113,6 +113,39 @@ pub struct Cluster {
     pub lo: Vec3,
     /// Bounding box.
     pub hi: Vec3,
+    /// A cone that holds every normal below: its unit axis and the cosine of its half-angle
+    /// (-1 for the whole sphere), from its children's.
+    pub cone: (Vec3, f32),
+}
+
+/// The narrowest cone that holds cones `a` and `b` (each an axis and the cosine of its
+/// half-angle, -1 for the whole sphere), a little wider for rounding.
+fn cone_around(a: (Vec3, f32), b: (Vec3, f32)) -> (Vec3, f32) {
+    const WHOLE: (Vec3, f32) = (Vec3::Z, -1.0);
+    // About 0.006 degrees: covers the rounding of f32 normals and angles.
+    const SLACK: f32 = 1e-4;
+    if a.1 <= -1.0 || b.1 <= -1.0 {
+        return WHOLE;
+    }
+    let (ta, tb) = (a.1.clamp(-1.0, 1.0).acos(), b.1.clamp(-1.0, 1.0).acos());
+    let d = a.0.dot(b.0).clamp(-1.0, 1.0).acos();
+    if d + tb <= ta {
+        return a;
+    }
+    if d + ta <= tb {
+        return b;
+    }
+    let t = (d + ta + tb) / 2.0 + SLACK;
+    // Perpendicular to a's axis, toward b's: undefined where they are opposite.
+    let toward = b.0 - a.0 * a.0.dot(b.0);
+    match toward.try_normalize() {
+        Some(p) if t < std::f32::consts::PI => {
+            let turn = t - SLACK - ta;
+            let axis = (a.0 * turn.cos() + p * turn.sin()).normalize();
+            (axis, t.cos())
+        }
+        _ => WHOLE,
+    }
 }
 
 /// Bounding boxes (centre, half extent) of runs of [`RUN`] points, and of runs of [`RUN`]
@@ -391,6 +424,35 @@ impl Hierarchy {
         }
     }
 
+    /// Whether the sphere about `centre` of `radius` lies wholly behind the plane of every
+    /// patch below cluster `id`, so that no point of the cluster faces any point in it:
+    /// each patch normal `n` is within the cluster's cone (axis `a`, half-angle `t`), each
+    /// point within its bounding sphere `(c_C, r_C)`, so `n . (centre - x) <= |v| cos(max(0,
+    /// angle(a, v) - t)) + r_C` with `v = centre - c_C`. False for patches, and with a
+    /// margin for rounding.
+    pub fn faces_away(&self, id: NodeId, centre: DVec3, radius: f64) -> bool {
+        let n = &self.nodes[id as usize];
+        if n.is_patch() {
+            return false;
+        }
+        let (axis, cos_t) = self.clusters[n.children as usize].cone;
+        let v = centre - n.centre.as_dvec3();
+        let length = v.length();
+        if cos_t <= -1.0 || length == 0.0 {
+            return false;
+        }
+        let cos_p = (axis.as_dvec3().dot(v) / length).clamp(-1.0, 1.0);
+        let cos_t = cos_t as f64;
+        if cos_p >= cos_t {
+            return false;
+        }
+        // cos(p - t), p > t.
+        let sin = |c: f64| (1.0 - c * c).max(0.0).sqrt();
+        let nearest = cos_p * cos_t + sin(cos_p) * sin(cos_t);
+        let reach = radius + n.radius as f64;
+        length * nearest + reach < -1e-5 * (length + reach)
+    }
+
     /// Whether all of nodes `a` and `b` lie on one convex surface. Then, if they are
     /// disjoint, neither sees any of the other: a point sees nothing behind its own plane,
     /// and the whole surface lies behind the plane of each of its patches.
@@ -535,6 +597,17 @@ impl Hierarchy {
             }
             _ => None,
         };
+        let cone = {
+            let [a, b] = [left, right].map(|c| {
+                let n = &self.nodes[c as usize];
+                if n.is_patch() {
+                    (n.normal, 1.0)
+                } else {
+                    self.clusters[n.children as usize].cone
+                }
+            });
+            cone_around(a, b)
+        };
         let surface = match [left, right].map(|c| self.surface(c)) {
             [Some(a), Some(b)] if a == b => Some(a),
             _ => None,
@@ -548,6 +621,7 @@ impl Hierarchy {
             normal,
             lo,
             hi,
+            cone,
         };
         let node = &mut self.nodes[id as usize];
         node.centre = centre;
@@ -876,6 +950,47 @@ mod tests {
             let d = y - x;
             assert!(!(d.dot(nx) > 1e-6 && -d.dot(ny) > 1e-6), "{x} {y}");
         }
+    }
+
+    #[test]
+    fn a_cluster_facing_away_has_the_sphere_behind_all_its_patches() {
+        // Parts of a sphere (radius 1 about (0, 0, 3)) against random spheres about it:
+        // where a part is said to face away, no point of it faces any point of the sphere.
+        let (scene, h) = square_and_sphere(|v| v);
+        let sphere = scene.polygons.last().unwrap().surface;
+        let parts: Vec<NodeId> = (0..h.len() as NodeId)
+            .filter(|&id| !h.node(id).is_patch() && h.surface(id) == Some(sphere))
+            .collect();
+        let mut rng = crate::form_factor::sample::Rng::for_pair(3, 1, 2);
+        let mut u = |a: f64, b: f64| a + (b - a) * rng.next_f64();
+        let (mut away, tries) = (0, 4000);
+        for k in 0..tries {
+            let id = parts[k % parts.len()];
+            // Near the sphere, where a loose bound would show.
+            let w = DVec3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)).normalize_or_zero();
+            let centre = DVec3::new(0.0, 0.0, 3.0) + w * u(1.2, 4.0);
+            let radius = u(0.0, 0.5);
+            if !h.faces_away(id, centre, radius) {
+                continue;
+            }
+            away += 1;
+            let mut draws = crate::form_factor::sample::Rng::for_pair(5, k as u64, 0);
+            for _ in 0..64 {
+                let (x, n) = crate::form_factor::link::sample_point(&h, id, &mut draws);
+                // The sphere's point nearest the front of x's plane.
+                let y = centre + n * radius;
+                assert!(n.dot(y - x) <= 0.0, "part {id}: {x} faces {y}");
+            }
+        }
+        // The parts are caps: a good share of the spheres lie behind the whole of one.
+        assert!(away > tries / 10, "{away} of {tries}");
+        // The largest part (half the sphere, about +z) faces what lies above it.
+        let half = (parts.iter().copied())
+            .max_by_key(|&id| h.clusters[h.node(id).children as usize].roots.len())
+            .unwrap();
+        let axis = h.clusters[h.node(half).children as usize].cone.0;
+        assert!(axis.z > 0.99, "{axis}");
+        assert!(!h.faces_away(half, DVec3::new(0.0, 0.0, 6.0), 0.5));
     }
 
     #[test]

@@ -667,6 +667,13 @@ impl<'a> Solver<'a> {
         if g.gap <= 0.0 {
             return self.split_either(r, s, larger_first, stack);
         }
+        // A cluster whose patches all have the other end behind their planes sees none of
+        // it, and nor do its parts: neither the link nor any below it carries light.
+        let (rc, sc) = (rn.centre.as_dvec3(), sn.centre.as_dvec3());
+        if self.h.faces_away(r, sc, sn.radius as f64) || self.h.faces_away(s, rc, rn.radius as f64)
+        {
+            return old.is_some();
+        }
         let toward_s = link::widened_weights(g.direction, g.spread);
         let toward_r = link::widened_weights(-g.direction, g.spread);
         let projected_r = link::projected_area(&self.h, r, g.direction, &toward_s) as f64;
