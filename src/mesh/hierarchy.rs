@@ -977,7 +977,7 @@ mod tests {
             let mut draws = crate::form_factor::sample::Rng::for_pair(5, k as u64, 0);
             for _ in 0..64 {
                 let (x, n) = crate::form_factor::link::sample_point(&h, id, &mut draws);
-                // The sphere's point nearest the front of x's plane.
+                // The sphere's point farthest in front of x's plane.
                 let y = centre + n * radius;
                 assert!(n.dot(y - x) <= 0.0, "part {id}: {x} faces {y}");
             }
