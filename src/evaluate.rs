@@ -65,6 +65,9 @@ pub struct Stats {
     pub max_rel: f64,
     /// `(sum B - sum B_ref) / sum B_ref` over probes and channels (signed).
     pub bias: f64,
+    /// `sqrt(mean |B - B_ref|^2) / mean |B_ref|`: the error against the mean rather than
+    /// each probe's own value, which dark probes (under a table) would otherwise dominate.
+    pub rms_over_mean: f64,
 }
 
 /// The score of a lit mesh.
@@ -139,11 +142,17 @@ pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
         let n = rows.len();
         let sum_ref: f64 = rows.iter().map(|r| r.0.radiosity.iter().sum::<f64>()).sum();
         let sum_got: f64 = rows.iter().map(|r| r.2.iter().sum::<f64>()).sum();
+        let norm = |b: [f64; 3]| DVec3::from(b).length();
+        let squared: f64 = (rows.iter())
+            .map(|r| (DVec3::from(r.2) - DVec3::from(r.0.radiosity)).length_squared())
+            .sum();
+        let mean_ref = rows.iter().map(|r| norm(r.0.radiosity)).sum::<f64>() / n as f64;
         Stats {
             n,
             rel_rms: (rows.iter().map(|r| r.1 * r.1).sum::<f64>() / n as f64).sqrt(),
             max_rel: rows.iter().map(|r| r.1).fold(0.0, f64::max),
             bias: (sum_got - sum_ref) / sum_ref,
+            rms_over_mean: (squared / n as f64).sqrt() / mean_ref.max(1e-300),
         }
     };
     let mut per_surface: BTreeMap<String, Vec<&Matched>> = BTreeMap::new();
@@ -404,8 +413,8 @@ pub fn format_score(score: &Score) -> String {
     }
     let o = &score.overall;
     out += &format!(
-        "OVERALL (without emitter probes): n={} rel_rms={:.5} max_rel={:.4} bias={:+.5}; unmatched {}",
-        o.n, o.rel_rms, o.max_rel, o.bias, score.unmatched
+        "OVERALL (without emitter probes): n={} rel_rms={:.5} max_rel={:.4} bias={:+.5} rms_over_mean={:.5}; unmatched {}",
+        o.n, o.rel_rms, o.max_rel, o.bias, o.rms_over_mean, score.unmatched
     );
     out
 }
@@ -452,6 +461,10 @@ mod tests {
         let off = [probe(0.25, 0.5, 1.25 / 1.1), probe(0.9, 0.1, 1.9)];
         let s = score(&mesh, &off, Matching::default());
         assert!((s.overall.rel_rms - 0.1 / 2f64.sqrt()).abs() < 1e-6);
+        // Against the mean: the one difference over two probes, over the mean reference.
+        let (low, high) = (1.25 / 1.1, 1.9);
+        let expected = ((1.25 - low) / 2f64.sqrt()) / ((low + high) / 2.0);
+        assert!((s.overall.rms_over_mean - expected).abs() < 1e-6);
         // Off the mesh, or facing the other way: unmatched.
         let mut away = probe(0.5, 0.5, 1.5);
         away.normal = [0.0, 0.0, -1.0];

@@ -118,7 +118,7 @@ const MAX_DEPTH: u8 = 20;
 /// B only to about a percent: a B that close moves few of its decisions, and the final solve
 /// goes on from where these sweeps stop. Against 1e-3: `room-100k` 13 sweeps rather than 18
 /// (solve 1.10 s against 1.43 s), its links within 0.4 %; `room-10k` against a tight
-/// solution 4.455, 4.407, 4.272 % against 4.457, 4.407, 4.275 % (seeds 1 to 3); Cornell
+/// solution 4.456, 4.407, 4.272 % against 4.457, 4.407, 4.274 % (seeds 1 to 3); Cornell
 /// box, sixteen seeds, 1.013 % against 1.016 % mean probe error.
 const BETWEEN_PASSES: f64 = 1e-2;
 
