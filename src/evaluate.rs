@@ -142,11 +142,13 @@ pub fn score(mesh: &LitMesh, probes: &[Probe], matching: Matching) -> Score {
         let n = rows.len();
         let sum_ref: f64 = rows.iter().map(|r| r.0.radiosity.iter().sum::<f64>()).sum();
         let sum_got: f64 = rows.iter().map(|r| r.2.iter().sum::<f64>()).sum();
-        let norm = |b: [f64; 3]| DVec3::from(b).length();
         let squared: f64 = (rows.iter())
             .map(|r| (DVec3::from(r.2) - DVec3::from(r.0.radiosity)).length_squared())
             .sum();
-        let mean_ref = rows.iter().map(|r| norm(r.0.radiosity)).sum::<f64>() / n as f64;
+        let mean_ref = (rows.iter())
+            .map(|r| DVec3::from(r.0.radiosity).length())
+            .sum::<f64>()
+            / n as f64;
         Stats {
             n,
             rel_rms: (rows.iter().map(|r| r.1 * r.1).sum::<f64>() / n as f64).sqrt(),

@@ -403,31 +403,26 @@ pub const MOST_CORRECTION: f64 = 2.0;
 /// the geometry only. Where the parts' spheres overlap or the ratio passes
 /// [`MOST_CORRECTION`], the parts' model is no better than the whole's, and the ratio is 1.
 pub fn parts_correction(h: &Hierarchy, r: NodeId, s: NodeId) -> f64 {
-    parts_ratio(h, r, s).unwrap_or(1.0)
-}
-
-/// The ratio of [`parts_correction`], where it applies.
-fn parts_ratio(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<f64> {
-    let whole = unit_transfer(h, r, s)?;
-    // The larger end's parts: the smaller end's offset matters less, and both ends' parts
-    // would cost sixteen pairs a link.
-    let whole_end = |id: NodeId| ([id; 4], 1);
-    let ((rs, rl), (ss, sl)) = if h.node(r).radius >= h.node(s).radius {
-        (parts(h, r), whole_end(s))
-    } else {
-        (whole_end(r), parts(h, s))
-    };
-    let mut fine = 0.0;
-    for &a in &rs[..rl] {
-        for &b in &ss[..sl] {
-            fine += unit_transfer(h, a, b)?;
+    let ratio = || {
+        let whole = unit_transfer(h, r, s).filter(|&w| w > 0.0)?;
+        // The larger end's parts: the smaller end's offset matters less, and both ends'
+        // parts would cost sixteen pairs a link.
+        let whole_end = |id: NodeId| ([id; 4], 1);
+        let ((rs, rl), (ss, sl)) = if h.node(r).radius >= h.node(s).radius {
+            (parts(h, r), whole_end(s))
+        } else {
+            (whole_end(r), parts(h, s))
+        };
+        let mut fine = 0.0;
+        for &a in &rs[..rl] {
+            for &b in &ss[..sl] {
+                fine += unit_transfer(h, a, b)?;
+            }
         }
-    }
-    if whole <= 0.0 {
-        return None;
-    }
-    let ratio = fine / whole;
-    (ratio * MOST_CORRECTION >= 1.0 && ratio <= MOST_CORRECTION).then_some(ratio)
+        let ratio = fine / whole;
+        (ratio * MOST_CORRECTION >= 1.0 && ratio <= MOST_CORRECTION).then_some(ratio)
+    };
+    ratio().unwrap_or(1.0)
 }
 
 /// A random point on a node's surfaces (area-uniform) and the normal there.
