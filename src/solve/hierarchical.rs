@@ -103,13 +103,22 @@ pub(crate) const MORE_RAYS: usize = 2;
 /// gathered from.
 const CHILD_RAYS: usize = 1;
 
-/// How many times more a partly visible link weighs in the oracle when its receiver is
-/// crossed by the edge of a solid's footprint. Along a contact the blocker is at zero
-/// distance, so visibility falls from full to none within the receiver, faster than its
-/// average and linear slope follow; these receivers are few, so a tighter judgement costs
-/// little (Cornell box, six seeds: probe error 1.06 % to 0.99 %, 8 % more links; 3 gains a
-/// third of that, 30 or more no more).
+/// How many times more a partly visible link weighs in the oracle when its receiver lies
+/// near the edge of a solid's footprint ([`NEAR_CONTACT`]). Along a contact the blocker is
+/// at zero distance, so visibility falls from full to none within the receiver, faster than
+/// its average and linear slope follow; these receivers are few, so a tighter judgement
+/// costs little (Cornell box, six seeds: probe error 1.06 % to 0.99 %, 8 % more links, for
+/// the receivers the edge crosses; 3 gains a third of that, 30 or more no more).
 const CONTACT: f64 = 10.0;
+
+/// How far from a footprint's edge a receiver counts as near it: grown about its centre by
+/// this factor, it is partly covered. Beside a block's face the floor's view of the walls
+/// behind the block shrinks to nothing at the contact, over a distance like its own; a
+/// receiver within half its size of the edge, not crossed by it, still takes the average
+/// of that fall-off, and lights the face above it too brightly. Cornell box, sixteen seeds:
+/// probe error 1.013 % (only the receivers the edge crosses) to 0.975 %, 3 % more links
+/// (a factor of 3: 0.981 %, 6 % more; 5: 1.017 %).
+const NEAR_CONTACT: f32 = 2.0;
 
 /// Deepest quadtree level below an input polygon.
 const MAX_DEPTH: u8 = 20;
@@ -273,6 +282,8 @@ struct Solver<'a> {
     footprints: Footprints,
     /// Per patch: the fraction of it that no footprint covers.
     uncovered: Vec<f32>,
+    /// Per patch: whether it lies near a footprint's edge ([`Solver::near_contact`]).
+    near_contact: Vec<bool>,
     rays: u64,
 }
 
@@ -357,11 +368,15 @@ impl<'a> Solver<'a> {
             visible: Vec::new(),
             footprints: Footprints::find(scene, 4.0 * (min_edge * min_edge)),
             uncovered: Vec::new(),
+            near_contact: Vec::new(),
             places: Vec::new(),
             rays: 0,
         };
         s.uncovered = (0..s.h.len() as NodeId)
             .map(|id| s.uncovered_part(id))
+            .collect();
+        s.near_contact = (0..s.h.len() as NodeId)
+            .map(|id| s.near_contact(id))
             .collect();
         s.visible = (s.h.nodes.iter().zip(&s.uncovered))
             .map(|(n, u)| n.area * u)
@@ -399,15 +414,32 @@ impl<'a> Solver<'a> {
         power / area / level * (area / self.total_area).sqrt() > self.settings.link_tolerance
     }
 
-    /// How much more a partly visible link into `r` weighs: [`CONTACT`] where a footprint's
-    /// edge crosses the receiver, 1 elsewhere.
+    /// How much more a partly visible link into `r` weighs: [`CONTACT`] near a footprint's
+    /// edge, 1 elsewhere.
     fn contact(&self, r: NodeId) -> f64 {
-        let u = self.uncovered[r as usize];
-        if u > 0.0 && u < 1.0 {
+        if self.near_contact[r as usize] {
             CONTACT
         } else {
             1.0
         }
+    }
+
+    /// Whether patch `id` is not wholly covered and lies near a footprint's edge: grown
+    /// about its centre by [`NEAR_CONTACT`], it is partly covered.
+    fn near_contact(&self, id: NodeId) -> bool {
+        let n = self.h.node(id);
+        let u = self.uncovered[id as usize];
+        if !n.is_patch() || u <= 0.0 {
+            return false;
+        }
+        if u < 1.0 {
+            return true;
+        }
+        let mut grown = n.corners;
+        for p in &mut grown {
+            *p = n.centre + NEAR_CONTACT * (*p - n.centre);
+        }
+        self.footprints.covered(n.polygon, &grown[..n.len as usize]) > 0.0
     }
 
     /// The fraction of patch `id` that no footprint covers (1 for clusters).
@@ -444,6 +476,8 @@ impl<'a> Solver<'a> {
                 let u = self.uncovered_part(c);
                 self.uncovered.push(u);
                 self.visible.push(self.h.node(c).area * u);
+                let near = self.near_contact(c);
+                self.near_contact.push(near);
             }
             debug_assert_eq!(first as usize + 4, self.b.len());
         }
