@@ -40,7 +40,7 @@ pub fn pieces(scene: &Scene) -> (Vec<(u32, Polygon)>, usize) {
     let mut out = Vec::with_capacity(scene.polygons.len());
     let mut cut = 0;
     for (index, polygon) in scene.polygons.iter().enumerate() {
-        let found = footprints.by_polygon.get(&(index as u32));
+        let found = footprints.on(index as u32);
         let parts = found.and_then(|on| cut_polygon(scene, polygon, &on.frame, &on.loops));
         match parts {
             Some((parts, footprints)) => {
@@ -68,7 +68,9 @@ type ContactEdge = (DVec3, DVec3, DVec3);
 /// The footprints on each polygon large enough to receive one, kept to tell how much of any
 /// part of it they cover.
 pub struct Footprints {
-    by_polygon: HashMap<u32, OnPolygon>,
+    /// By polygon, in polygon order: few polygons hold footprints, and a search among them
+    /// is quicker than hashing (every shadow ray from a partly covered receiver asks).
+    by_polygon: Vec<(u32, OnPolygon)>,
 }
 
 /// The footprints on one polygon, in its plane, with a uniform grid over their bounding
@@ -170,7 +172,7 @@ impl Footprints {
     /// triangles: a sphere's triangles are never receivers of anything that matters).
     pub fn find(scene: &Scene, min_area: f64) -> Footprints {
         let eps = CONTACT_TOLERANCE * scene.diagonal() as f64;
-        let by_polygon = contact_edges(scene, min_area)
+        let mut by_polygon: Vec<(u32, OnPolygon)> = contact_edges(scene, min_area)
             .into_iter()
             .filter_map(|(p, edges)| {
                 let frame = Frame::of(&scene.polygons[p as usize]);
@@ -178,17 +180,24 @@ impl Footprints {
                 (!loops.is_empty()).then(|| (p, OnPolygon::new(frame, loops)))
             })
             .collect();
+        by_polygon.sort_unstable_by_key(|&(p, _)| p);
         Footprints { by_polygon }
+    }
+
+    /// The footprints on input polygon `polygon`, if any.
+    fn on(&self, polygon: u32) -> Option<&OnPolygon> {
+        let k = self.by_polygon.binary_search_by_key(&polygon, |&(p, _)| p);
+        k.ok().map(|k| &self.by_polygon[k].1)
     }
 
     /// Number of footprints found.
     pub fn count(&self) -> usize {
-        self.by_polygon.values().map(|f| f.loops.len()).sum()
+        self.by_polygon.iter().map(|(_, f)| f.loops.len()).sum()
     }
 
     /// Whether a footprint on input polygon `polygon` covers the point `x` of its plane.
     pub fn covers(&self, polygon: u32, x: DVec3) -> bool {
-        let Some(on) = self.by_polygon.get(&polygon) else {
+        let Some(on) = self.on(polygon) else {
             return false;
         };
         let p = on.frame.to_plane(x);
@@ -202,7 +211,7 @@ impl Footprints {
     /// The fraction of the convex polygon `corners`, lying on input polygon `polygon`, that
     /// footprints cover (footprints do not overlap).
     pub fn covered(&self, polygon: u32, corners: &[Vec3]) -> f64 {
-        let Some(on) = self.by_polygon.get(&polygon) else {
+        let Some(on) = self.on(polygon) else {
             return 0.0;
         };
         let mut outline: Vec<DVec2> = corners
@@ -699,9 +708,10 @@ mod tests {
         let scene = crate::scene::generate::room(100_000);
         // Receivers as the hierarchical solver searches them: a 10 cm patch's four.
         let found = Footprints::find(&scene, 0.04);
-        let (&polygon, on) = (found.by_polygon.iter())
+        let (polygon, on) = (found.by_polygon.iter())
             .max_by_key(|(_, on)| on.loops.len())
             .unwrap();
+        let polygon = *polygon;
         assert!(on.loops.len() >= 32, "{} footprints", on.loops.len());
         let [lo, hi] = bounds(on.boxes.iter().flatten().copied());
         // A little beyond the footprints' extent too, where the grid clamps.
