@@ -392,7 +392,8 @@ pub struct Report {
     pub solve: SolveReport,
     /// Reconstruction.
     pub reconstruct: ReconstructReport,
-    /// Estimated bytes for the form factor matrix (and factorization).
+    /// Estimated bytes of the solution: the form factor matrix (and factorization) of the
+    /// dense solvers, the hierarchy and display mesh of the hierarchical one.
     pub estimated_bytes: u64,
     /// Peak resident memory of the process, bytes (0 where unknown).
     pub peak_memory_bytes: u64,
@@ -935,7 +936,7 @@ impl Report {
              \x20 solve         {}: {} iterations, residual {:.2e}, {:.1} % of the light escapes, energy imbalance {:.1e}, {:.2} s\n\
              \x20 reconstruct   {} vertices, {} triangles, {} rays, {:.2} s\n\
              \x20 rays          {:.1} M/s over form factors and gather\n\
-             \x20 memory        {} estimated for the matrix, peak {}\n",
+             \x20 memory        {} estimated, peak {}\n",
             self.scene,
             self.polygons,
             self.input.input_faces,

@@ -79,9 +79,11 @@ impl std::fmt::Display for Method {
 }
 
 /// Input polygons above which [`Method::Auto`] picks the hierarchical solver. Up to it the
-/// dense form factors classify blockers per polygon pair and, on small scenes such as the
-/// Cornell box, are both faster and more accurate; above it every dense pair casts rays
-/// (a 1,000-triangle room took 12 times longer dense than hierarchical; see BENCHMARKS.md).
+/// dense form factors classify blockers per polygon pair, and on the analytic plate cases
+/// they are the more accurate; above it every dense pair casts rays (a 1,000-triangle room
+/// took 12 times longer dense than hierarchical). On the Cornell box the hierarchical
+/// solver is now both faster and more accurate (BENCHMARKS.md says why `auto` has not
+/// moved yet).
 pub const AUTO_HIERARCHICAL_POLYGONS: usize = 128;
 
 impl Method {
