@@ -457,6 +457,24 @@ impl<'a> Solver<'a> {
         !n.is_patch() || (n.area > self.min_area && n.depth < MAX_DEPTH)
     }
 
+    /// Splits unsplit patch `id` in four; the children start from its values.
+    fn subdivide(&mut self, id: NodeId) {
+        let first = self.h.subdivide(id);
+        let parent = self.b[id as usize];
+        for c in first..first + 4 {
+            self.b.push(parent);
+            self.moment.push([Vec3::ZERO; 3]);
+            self.gathered.push([0.0; 3]);
+            self.total.push([0.0; 3]);
+            let u = self.uncovered_part(c);
+            self.uncovered.push(u);
+            self.visible.push(self.h.node(c).area * u);
+            let near = self.near_contact(c);
+            self.near_contact.push(near);
+        }
+        debug_assert_eq!(first as usize + 4, self.b.len());
+    }
+
     /// Splits `node` (the receiver when `receiver` is true) of the link r <- s, pushing the
     /// links to its children; false when it cannot be split.
     fn split(&mut self, r: NodeId, s: NodeId, receiver: bool, stack: &mut Vec<Candidate>) -> bool {
@@ -465,21 +483,7 @@ impl<'a> Solver<'a> {
             return false;
         }
         if !self.h.has_children(id) {
-            let first = self.h.subdivide(id);
-            // New patches start from their parent's values.
-            let parent = self.b[id as usize];
-            for c in first..first + 4 {
-                self.b.push(parent);
-                self.moment.push([Vec3::ZERO; 3]);
-                self.gathered.push([0.0; 3]);
-                self.total.push([0.0; 3]);
-                let u = self.uncovered_part(c);
-                self.uncovered.push(u);
-                self.visible.push(self.h.node(c).area * u);
-                let near = self.near_contact(c);
-                self.near_contact.push(near);
-            }
-            debug_assert_eq!(first as usize + 4, self.b.len());
+            self.subdivide(id);
         }
         for c in self.h.children(id) {
             stack.push(if receiver {
@@ -1537,6 +1541,63 @@ mod tests {
                 m.name
             );
         }
+    }
+
+    #[test]
+    fn receivers_within_half_their_size_of_a_footprint_are_near_it() {
+        // The Cornell box's floor, split four times (cells of about 3.5 cm), around the
+        // blocks' footprints.
+        let scene = crate::scene::cornell_box();
+        let soup = crate::pipeline::scene_triangles(&scene);
+        let visibility =
+            Visibility::new(&soup, crate::visibility::Backend::Auto).expect("a ray caster");
+        let settings = HierarchicalSettings::default();
+        let mut s = Solver::new(&scene, &visibility, &settings);
+        let floor = (0..s.h.root_count() as NodeId)
+            .find(|&r| s.uncovered[r as usize] < 1.0)
+            .expect("the floor holds footprints");
+        let mut cells = vec![floor];
+        for _ in 0..4 {
+            let mut next = Vec::new();
+            for id in cells {
+                s.subdivide(id);
+                next.extend(s.h.children(id));
+            }
+            cells = next;
+        }
+        let (mut crossed, mut beside, mut far) = (0, 0, 0);
+        for &id in &cells {
+            let n = s.h.node(id).clone();
+            let u = s.uncovered[id as usize];
+            // Points of the cell grown twice about its centre, on a 32 x 32 grid.
+            let grown: Vec<DVec3> = (n.corners[..n.len as usize].iter())
+                .map(|&p| (n.centre + 2.0 * (p - n.centre)).as_dvec3())
+                .collect();
+            let touched = (0..32 * 32).any(|k| {
+                let (a, b) = ((k % 32) as f64 / 31.0, (k / 32) as f64 / 31.0);
+                let x = crate::form_factor::sample::map_to_element(&grown, a, b);
+                s.footprints.covers(n.polygon, x)
+            });
+            let near = s.near_contact[id as usize];
+            if u > 0.0 && u < 1.0 {
+                assert!(near, "cell {id} is crossed by a footprint's edge");
+                crossed += 1;
+            } else if u == 1.0 && touched {
+                assert!(near, "cell {id} lies within half its size of a footprint");
+                beside += 1;
+            } else if u == 1.0 && !near {
+                far += 1;
+            } else {
+                // Wholly covered cells are near nothing; open ones the grid missed may be
+                // near by a sliver.
+                assert!(u == 1.0 || !near, "cell {id}: covered, yet near");
+            }
+        }
+        // Measured: 47 crossed, 28 beside, 157 far of 256.
+        assert!(
+            crossed > 20 && beside > 10 && far > 100,
+            "{crossed} {beside} {far}"
+        );
     }
 
     #[test]
