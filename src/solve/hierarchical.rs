@@ -112,13 +112,22 @@ const CHILD_RAYS: usize = 1;
 const CONTACT: f64 = 10.0;
 
 /// How far from a footprint's edge a receiver counts as near it: grown about its centre by
-/// this factor, it is partly covered. Beside a block's face the floor's view of the walls
-/// behind the block shrinks to nothing at the contact, over a distance like its own; a
-/// receiver within half its size of the edge, not crossed by it, still takes the average
-/// of that fall-off, and lights the face above it too brightly. Cornell box, sixteen seeds:
-/// probe error 1.013 % (only the receivers the edge crosses) to 0.975 %, 3 % more links
-/// (a factor of 3: 0.981 %, 6 % more; 5: 1.017 %).
+/// this factor, it is covered over at least [`NEAR_SHARE`] of its own area. Beside a
+/// block's face the floor's view of the walls behind the block shrinks to nothing at the
+/// contact, over a distance like its own; a receiver within half its size of the edge, not
+/// crossed by it, still takes the average of that fall-off, and lights the face above it
+/// too brightly. Cornell box, sixteen seeds: probe error 1.013 % (only the receivers the
+/// edge crosses) to 0.971 %, 3 % more links (a factor of 3: 0.981 %, 6 % more; 5:
+/// 1.017 %, each with no least share).
 const NEAR_CONTACT: f32 = 2.0;
+
+/// The least part of a receiver's area that footprints must cover once it is grown by
+/// [`NEAR_CONTACT`] for it to count as near them: what a blocker hides from a receiver
+/// goes with the blocker's size beside it, and a table leg beside a large floor patch
+/// hides too little of the patch's view for its average to miss. `room-1M`: 9.91 M links
+/// with no least share, 9.72 M with a twentieth (9.57 M judging only the crossed
+/// receivers); Cornell box, sixteen seeds: 0.975 % and 0.971 % (a fifth: 0.984 %).
+const NEAR_SHARE: f64 = 0.05;
 
 /// Deepest quadtree level below an input polygon.
 const MAX_DEPTH: u8 = 20;
@@ -424,8 +433,9 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// Whether patch `id` is not wholly covered and lies near a footprint's edge: grown
-    /// about its centre by [`NEAR_CONTACT`], it is partly covered.
+    /// Whether patch `id` is not wholly covered and lies near a footprint's edge: crossed by
+    /// it, or, grown about its centre by [`NEAR_CONTACT`], covered over at least
+    /// [`NEAR_SHARE`] of its own area.
     fn near_contact(&self, id: NodeId) -> bool {
         let n = self.h.node(id);
         let u = self.uncovered[id as usize];
@@ -439,7 +449,9 @@ impl<'a> Solver<'a> {
         for p in &mut grown {
             *p = n.centre + NEAR_CONTACT * (*p - n.centre);
         }
-        self.footprints.covered(n.polygon, &grown[..n.len as usize]) > 0.0
+        // The grown patch's area is NEAR_CONTACT^2 times the patch's.
+        let covered = self.footprints.covered(n.polygon, &grown[..n.len as usize]);
+        covered * (NEAR_CONTACT * NEAR_CONTACT) as f64 >= NEAR_SHARE
     }
 
     /// The fraction of patch `id` that no footprint covers (1 for clusters).
@@ -1573,26 +1585,37 @@ mod tests {
             let grown: Vec<DVec3> = (n.corners[..n.len as usize].iter())
                 .map(|&p| (n.centre + 2.0 * (p - n.centre)).as_dvec3())
                 .collect();
-            let touched = (0..32 * 32).any(|k| {
-                let (a, b) = ((k % 32) as f64 / 31.0, (k / 32) as f64 / 31.0);
-                let x = crate::form_factor::sample::map_to_element(&grown, a, b);
-                s.footprints.covers(n.polygon, x)
-            });
+            // The footprints' part of the grown cell, over the cell's own area (the grid
+            // is good to about an eighth of it).
+            let share = (0..32 * 32)
+                .filter(|&k| {
+                    let (a, b) = ((k % 32) as f64 / 31.0, (k / 32) as f64 / 31.0);
+                    let x = crate::form_factor::sample::map_to_element(&grown, a, b);
+                    s.footprints.covers(n.polygon, x)
+                })
+                .count() as f64
+                * 4.0
+                / 1024.0;
+            let touched = share >= NEAR_SHARE + 0.2;
             let near = s.near_contact[id as usize];
             if u > 0.0 && u < 1.0 {
                 assert!(near, "cell {id} is crossed by a footprint's edge");
                 crossed += 1;
             } else if u == 1.0 && touched {
-                assert!(near, "cell {id} lies within half its size of a footprint");
+                assert!(
+                    near,
+                    "cell {id} lies within half its size of a footprint ({share})"
+                );
                 beside += 1;
             } else if u == 1.0 && !near {
                 far += 1;
             } else {
-                // Wholly covered cells are near nothing; open ones the grid missed may be
-                // near by a sliver.
+                // Wholly covered cells are near nothing; open ones the grid cannot tell
+                // may be near or not.
                 assert!(u == 1.0 || !near, "cell {id}: covered, yet near");
             }
         }
+        eprintln!("COUNTS {crossed} {beside} {far}");
         // Measured: 47 crossed, 28 beside, 157 far of 256.
         assert!(
             crossed > 20 && beside > 10 && far > 100,
