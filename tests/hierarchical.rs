@@ -226,16 +226,15 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
     // along the floor come out dark); the gathered display scores 1.04 % on the probes at this
     // seed against the dense solver's 1.2 %. Seeds spread by 0.1 % about their mean (0.971 %
     // over sixteen, 0.91 to 1.04 %; 1.013 % before receivers near a footprint, not only those
-    // its edge crosses, were judged more tightly). Earlier: 1.01 %
-    // with five times the usual rays, not ten, to the sources
-    // that bring a vertex much and whose shaft is not clear, 1.06 % before partly visible links
-    // into receivers crossed by a footprint's edge were judged more tightly, 1.32 % before
-    // sources that bring a vertex much of its light cast their rays again from it whatever
-    // their link found, 1.39 % before shadow rays were weighted by their kernels, fixed in
-    // number before casting and cast for each child of a split source). Without the sources'
-    // first moments 2.34 % (ceiling 2.2 % low), without the blocks' footprints left out of the
-    // floor's leaves 3.0 %, and with links gathering from split sources' averages rather than
-    // their children 4.0 %.
+    // its edge crosses, were judged more tightly). Earlier: 1.01 % with five times the usual
+    // rays, not ten, to the sources that bring a vertex much and whose shaft is not clear,
+    // 1.06 % before partly visible links into receivers crossed by a footprint's edge were
+    // judged more tightly, 1.32 % before sources that bring a vertex much of its light cast
+    // their rays again from it whatever their link found, 1.39 % before shadow rays were
+    // weighted by their kernels, fixed in number before casting and cast for each child of a
+    // split source. Without the sources' first moments 2.34 % (ceiling 2.2 % low), without
+    // the blocks' footprints left out of the floor's leaves 3.0 %, and with links gathering
+    // from split sources' averages rather than their children 4.0 %.
     assert!(worst < 0.2, "surface means differ by {worst}");
     let score = evaluate::score(&hier.lit, &probes, Matching::default());
     assert!(score.overall.rel_rms < 0.011, "{}", score.overall.rel_rms);

@@ -708,10 +708,9 @@ mod tests {
         let scene = crate::scene::generate::room(100_000);
         // Receivers as the hierarchical solver searches them: a 10 cm patch's four.
         let found = Footprints::find(&scene, 0.04);
-        let (polygon, on) = (found.by_polygon.iter())
+        let &(polygon, ref on) = (found.by_polygon.iter())
             .max_by_key(|(_, on)| on.loops.len())
             .unwrap();
-        let polygon = *polygon;
         assert!(on.loops.len() >= 32, "{} footprints", on.loops.len());
         let [lo, hi] = bounds(on.boxes.iter().flatten().copied());
         // A little beyond the footprints' extent too, where the grid clamps.

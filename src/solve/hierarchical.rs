@@ -445,10 +445,7 @@ impl<'a> Solver<'a> {
         if u < 1.0 {
             return true;
         }
-        let mut grown = n.corners;
-        for p in &mut grown {
-            *p = n.centre + NEAR_CONTACT * (*p - n.centre);
-        }
+        let grown = n.corners.map(|p| n.centre + NEAR_CONTACT * (p - n.centre));
         // The grown patch's area is NEAR_CONTACT^2 times the patch's.
         let covered = self.footprints.covered(n.polygon, &grown[..n.len as usize]);
         covered * (NEAR_CONTACT * NEAR_CONTACT) as f64 >= NEAR_SHARE
@@ -1615,8 +1612,7 @@ mod tests {
                 assert!(u == 1.0 || !near, "cell {id}: covered, yet near");
             }
         }
-        eprintln!("COUNTS {crossed} {beside} {far}");
-        // Measured: 47 crossed, 28 beside, 157 far of 256.
+        // Measured: 47 crossed, 12 beside, 164 far of 256.
         assert!(
             crossed > 20 && beside > 10 && far > 100,
             "{crossed} {beside} {far}"
