@@ -1,11 +1,15 @@
-//! Benchmark of the dense method on the Cornell box: per-stage times, rays/s, peak memory and
-//! probe error against the path-traced reference, for a sweep of element counts.
+//! Benchmark on the Cornell box: per-stage times, rays/s, peak memory and probe error
+//! against the path-traced reference, for a sweep of element counts or presets.
 //!
 //! ```text
 //! RAYON_NUM_THREADS=1 cargo run --release --example bench -- [--elements 1000,4000,16000]
 //!     [--rays 16] [--subdivision 2] [--reconstruct gather|average] [--backend auto|embree|bvh]
 //!     [--preset default|high|...] [--basis constant|bilinear|quadratic] [--json]
+//!     [--solver auto|hierarchical|gauss-seidel|...] [--link-tolerance T] [--min-edge E]
 //! ```
+//!
+//! The solver is the presets' `auto` unless `--solver` names one: hierarchical for constant
+//! elements, Gauss-Seidel for the higher-order bases.
 //!
 //! Each configuration also renders a 512x512 PNG so the end-to-end time includes the image.
 

@@ -156,7 +156,7 @@ pub fn describe(scene: &Scene, overrides: &Overrides) -> SceneInfo {
 /// The estimate for one preset. Meshing is not run: every polygon takes at least one
 /// element, so the element count is about the larger of the target and the polygon count.
 fn cost(scene: &Scene, quality: Quality, settings: &Settings, limit: u64) -> PresetCost {
-    let method = settings.solver.method.resolve(scene.polygons.len());
+    let method = settings.solver.method.resolve(settings.basis);
     let target = match settings.resolution {
         Resolution::ElementCount(n) => n,
         Resolution::ElementSize(h) => (scene.total_area() / (h * h).max(1e-300)).ceil() as usize,
@@ -259,13 +259,16 @@ mod tests {
         let used: f64 = info.materials.iter().map(|m| m.area).sum();
         assert!((used - info.area).abs() < 1e-9 * info.area);
         assert!(info.warnings.is_empty(), "{:?}", info.warnings);
-        // Dense up to 128 polygons: the matrix is 4 n^2 bytes.
+        // Constant elements: the hierarchy, whose estimate grows with the polygons.
         let default = &info.presets[1];
-        assert_eq!(default.method, Method::GaussSeidel);
-        assert_eq!(default.bytes, 4 * 2000 * 2000);
+        assert_eq!(default.method, Method::Hierarchical);
+        assert_eq!(
+            default.bytes,
+            pipeline::estimate_hierarchical_bytes(&scene, 2000)
+        );
         let text = info.to_string();
         assert!(
-            text.contains("cornell-box") && text.contains("gauss-seidel"),
+            text.contains("cornell-box") && text.contains("hierarchical"),
             "{text}"
         );
     }

@@ -92,9 +92,10 @@ struct Common {
     /// Scene: a built-in name (cornell-box, room-N) or a file (.obj, .ply, .gltf, .glb, .toml)
     #[arg(default_value = "cornell-box")]
     scene: String,
-    /// Quality preset. preview: 400 elements, 4 shadow rays, averaged vertices;
-    /// default: 2000 elements, 4 rays, gather on a 2x finer display mesh;
-    /// high: 4000 elements, 4 rays, gather 2x; reference: 16000 elements, 4 rays, gather 2x
+    /// Quality preset. preview: link tolerance 1e-2, 400 display elements, averaged
+    /// vertices; default: 3e-3, 2000 elements, gathered (dense solvers: on a 2x finer
+    /// display mesh); high: 1.5e-3, 4000 elements; reference: 7e-4, 16000 elements, 16
+    /// display rays. 4 shadow rays per link or element pair
     /// [default: default, or a scene file's]
     #[arg(long)]
     quality: Option<Quality>,
@@ -104,8 +105,8 @@ struct Common {
     /// Target element edge length in metres [default: from the preset]
     #[arg(long)]
     element_size: Option<f64>,
-    /// Solver: auto (Gauss-Seidel up to 128 input polygons, hierarchical above), hierarchical,
-    /// jacobi, gauss-seidel, progressive, direct [default: auto]
+    /// Solver: auto (hierarchical for constant elements, Gauss-Seidel for higher-order
+    /// ones), hierarchical, jacobi, gauss-seidel, progressive, direct [default: auto]
     #[arg(long)]
     solver: Option<solve::Method>,
     /// Relative residual at which the solver stops [default: 1e-6, hierarchical 1e-4]

@@ -22,17 +22,21 @@ use crate::visibility::{Backend, Visibility, VisibilityError};
 use glam::Vec3;
 use std::time::Instant;
 
-/// Named quality presets.
+/// Named quality presets. The figures are the Cornell box's probe error against the
+/// path-traced reference and the whole `render`'s time on one core, with the default
+/// solver (hierarchical, for constant elements).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Quality {
-    /// Quick look: coarse mesh, few rays, averaged vertices.
+    /// Quick look: coarse links (tolerance 1e-2), averaged vertices: 5.9 % in 0.35 s.
     Preview,
-    /// Validated default: 1.8 % probe error on the Cornell box in 3 s on one core.
+    /// Validated default: link tolerance 3e-3, a gathered display of 2,000 elements:
+    /// 0.97 % in 2.2 s.
     Default,
-    /// Finer: 1.0 % probe error on the Cornell box in 11 s.
+    /// Finer: link tolerance 1.5e-3, 4,000 display elements: 0.69 % in 4.6 s.
     High,
-    /// 16k elements, 1 GiB: 0.3 % probe error on the Cornell box in 3 minutes.
+    /// Link tolerance 7e-4, 16,000 display elements, 16 display rays: 0.49 % in 10 s.
+    /// With the dense method (`--solver gauss-seidel`): 0.30 % in about 3 minutes, 1 GiB.
     Reference,
 }
 
@@ -89,11 +93,13 @@ impl Default for Settings {
 impl Settings {
     /// The settings of a quality preset.
     pub fn preset(quality: Quality) -> Self {
-        let (elements, rays, method, subdivision) = match quality {
-            Quality::Preview => (400, 4, reconstruct::Method::Average, 1),
-            Quality::Default => (2000, 4, reconstruct::Method::Gather, 2),
-            Quality::High => (4000, 4, reconstruct::Method::Gather, 2),
-            Quality::Reference => (16000, 4, reconstruct::Method::Gather, 2),
+        // Display elements, shadow rays per element pair or link, per display point, the
+        // display's reconstruction and refinement, and the hierarchical link tolerance.
+        let (elements, rays, display_rays, method, subdivision, link_tolerance) = match quality {
+            Quality::Preview => (400, 4, 4, reconstruct::Method::Average, 1, 1e-2),
+            Quality::Default => (2000, 4, 4, reconstruct::Method::Gather, 2, 3e-3),
+            Quality::High => (4000, 4, 4, reconstruct::Method::Gather, 2, 1.5e-3),
+            Quality::Reference => (16000, 4, 16, reconstruct::Method::Gather, 2, 7e-4),
         };
         Settings {
             resolution: Resolution::ElementCount(elements),
@@ -103,11 +109,15 @@ impl Settings {
             },
             visibility: Backend::Auto,
             solver: SolverSettings::default(),
-            hierarchy: HierarchicalSettings::default(),
+            hierarchy: HierarchicalSettings {
+                link_tolerance,
+                shadow_rays: rays,
+                ..Default::default()
+            },
             reconstruct: ReconstructSettings {
                 method,
                 display_subdivision: subdivision,
-                shadow_rays: rays,
+                shadow_rays: display_rays,
             },
             basis: Basis::Constant,
             adaptive_passes: 0,
@@ -468,7 +478,7 @@ pub fn scene_triangles(scene: &Scene) -> Vec<[Vec3; 3]> {
 
 /// Runs the method on a scene.
 pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
-    let method = settings.solver.method.resolve(scene.polygons.len());
+    let method = settings.solver.method.resolve(settings.basis);
     let settings = &Settings {
         solver: SolverSettings {
             method,

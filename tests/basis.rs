@@ -213,6 +213,8 @@ fn bilinear_matches_the_reference_probes_on_the_cornell_box() {
         s.resolution = Resolution::ElementCount(1000);
         s.basis = basis;
         s.reconstruct.method = method;
+        // Constant elements on the same dense footing as the others.
+        s.solver.method = solve::Method::GaussSeidel;
         let out = run(&scene, &s);
         let score = evaluate::score(&out.lit, &probes, Matching::default());
         assert_eq!(score.unmatched, 0);
@@ -309,6 +311,15 @@ fn basis_is_a_setting_of_files_and_flags() {
     let too_many: Overrides = toml::from_str("adapt = 9").unwrap();
     assert!(too_many.validate().unwrap_err().contains("at most 8"));
     assert!("cubic".parse::<Basis>().is_err());
+    // `auto` is the hierarchical solver for constant elements only.
+    assert_eq!(
+        solve::Method::Auto.resolve(Basis::Bilinear),
+        solve::Method::GaussSeidel
+    );
+    assert_eq!(
+        solve::Method::Auto.resolve(Basis::Constant),
+        solve::Method::Hierarchical
+    );
     // The hierarchical solver keeps constant elements and says so.
     let mut s = settings(Basis::Bilinear, 0.2);
     s.solver.method = solve::Method::Hierarchical;

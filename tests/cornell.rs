@@ -24,6 +24,8 @@ fn small(elements: usize) -> Settings {
     s.resolution = Resolution::ElementCount(elements);
     s.form_factors.shadow_rays = 4;
     s.reconstruct.method = reconstruct::Method::Average;
+    // The dense method's matrix and mesh are what these tests look at.
+    s.solver.method = Method::GaussSeidel;
     s
 }
 

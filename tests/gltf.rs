@@ -10,6 +10,7 @@ use radiosity::mesh::Resolution;
 use radiosity::pipeline::{Output, Quality, Settings};
 use radiosity::render::tonemap;
 use radiosity::scene::{cornell_box, Material, Scene, SceneBuilder};
+use radiosity::solve::Method;
 use radiosity::{io, reconstruct};
 use std::collections::HashMap;
 
@@ -18,6 +19,8 @@ fn small(elements: usize) -> Settings {
     s.resolution = Resolution::ElementCount(elements);
     s.form_factors.shadow_rays = 4;
     s.reconstruct.method = reconstruct::Method::Average;
+    // The dense method's matrix and mesh are what these tests look at.
+    s.solver.method = Method::GaussSeidel;
     s
 }
 

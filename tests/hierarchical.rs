@@ -11,9 +11,10 @@ use radiosity::evaluate::{self, Matching};
 use radiosity::form_factor::kernel::point_to_polygon;
 use radiosity::mesh::hierarchy::NO_NODE;
 use radiosity::mesh::Resolution;
-use radiosity::pipeline::Settings;
+use radiosity::pipeline::{self, Error, Settings};
+use radiosity::progress::Progress;
 use radiosity::scene::{cornell_box, generate, Material, SceneBuilder};
-use radiosity::solve::Method;
+use radiosity::solve::{Method, SolveError};
 
 fn hierarchical(display: usize) -> Settings {
     let mut s = Settings::default();
@@ -60,6 +61,47 @@ fn furnace_and_energy_balance_in_the_closed_cube() {
     assert!((e.absorbed[0] / e.emitted[0] - 1.0).abs() < 5e-3, "{e:?}");
     assert!(e.escaped[0].abs() < 5e-3 * e.emitted[0], "{e:?}");
     assert!(e.relative_imbalance[0].abs() < 1e-6, "{e:?}");
+}
+
+#[test]
+fn a_closed_cube_of_reflectance_one_is_refused_and_an_open_one_lets_all_its_light_out() {
+    // With every face reflecting all it receives, the closed cube keeps its light for ever:
+    // B = E + rho F B has no solution.
+    let mut scene = case_scene("case3a_cube_furnace_rho0.5");
+    for m in &mut scene.materials {
+        m.reflectance = [1.0; 3];
+    }
+    let closed = pipeline::run(&scene, &hierarchical(500), &Progress::none());
+    assert!(
+        matches!(closed, Err(Error::Solve(SolveError::NoSolution { .. }))),
+        "{:?}",
+        closed.err()
+    );
+    // Open, without its floor, it absorbs nothing, and lets out through the opening all
+    // that it emits.
+    scene
+        .polygons
+        .retain(|p| !p.vertices.iter().all(|v| v.z == 0.0));
+    let out = run(&scene, &hierarchical(500));
+    let e = &out.report.solve.energy;
+    assert_eq!(e.absorbed, [0.0; 3], "{e:?}");
+    // What escapes is what the leaves send through the opening: sum A B F(x -> floor),
+    // with the point-to-polygon factor at each leaf's centroid (the cube is empty and
+    // convex, so nothing is in the way).
+    let floor =
+        [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].map(|(x, y)| glam::DVec3::new(x, y, 0.0));
+    let through: f64 = (out.mesh.elements.iter())
+        .zip(&out.solution.radiosity)
+        .map(|(el, b)| {
+            let (x, n) = (el.centroid.as_dvec3(), el.normal.as_dvec3());
+            el.area as f64 * b[0] * point_to_polygon(x, n, &floor, glam::DVec3::Z)
+        })
+        .sum();
+    // Measured: 0.22 % short of the emitted power.
+    assert!(
+        (through / e.emitted[0] - 1.0).abs() < 1e-2,
+        "{through} vs {e:?}"
+    );
 }
 
 /// A scene builder with two materials: a black light (emission 10) and a grey of

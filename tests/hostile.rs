@@ -120,7 +120,7 @@ const CASES: &[(&str, &str, &str)] = &[
     ("settings-tolerance-nan.toml", "settings-tolerance-nan.toml:3:1", "tolerance must be in (0, 1), not NaN"),
     ("settings-shadow-rays-huge.toml", "settings-shadow-rays-huge.toml:3:1", "shadow_rays must be at most 4096, not 100000000"),
     // Refused by the memory guard before the mesh is built (it once built 10^8 elements).
-    ("settings-elements-huge.toml", "settings-elements-huge.toml", "the dense form factor matrix for"),
+    ("settings-elements-huge.toml", "settings-elements-huge.toml", "the hierarchy and display mesh for"),
     ("settings-unknown.toml", "settings-unknown.toml:4:1", "unknown field `turbo`"),
 ];
 

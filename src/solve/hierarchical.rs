@@ -1312,6 +1312,60 @@ impl<'a> Solver<'a> {
     }
 }
 
+/// Rays [`check_solvable`] casts to find whether light leaves a scene.
+const LEAK_RAYS: usize = 4096;
+
+/// Fails when in some channel every polygon reflects all it receives and no ray leaving a
+/// polygon's front escapes the scene: no light is then absorbed or lost, `rho F` has
+/// spectral radius 1 and the system has no solution. This is the dense solver's test on
+/// the rows of `rho F` made with rays, since the links' sums are estimates (within a few
+/// tenths of a percent of one in a closed scene, either side). A scene that lets a share
+/// `f` of its light escape keeps all [`LEAK_RAYS`] rays with probability
+/// `(1 - f)^4096`, 2 % at `f = 1e-3`, where the sweeps would take some 10^4 iterations.
+fn check_solvable(scene: &Scene, visibility: &Visibility, seed: u64) -> Result<(), SolveError> {
+    let reflects_all = |c: usize| {
+        (scene.polygons.iter()).all(|p| scene.material_of(p).reflectance[c] >= 1.0 - 1e-5)
+    };
+    let Some(channel) = (0..3).find(|&c| reflects_all(c)) else {
+        return Ok(());
+    };
+    // Triangles of the polygons' fans, drawn in proportion to their area.
+    let triangles: Vec<[DVec3; 3]> = crate::pipeline::scene_triangles(scene)
+        .iter()
+        .map(|t| t.map(|v| v.as_dvec3()))
+        .collect();
+    let mut cumulative = Vec::with_capacity(triangles.len());
+    let mut total = 0.0;
+    for [a, b, c] in &triangles {
+        total += 0.5 * (b - a).cross(c - a).length();
+        cumulative.push(total);
+    }
+    let reach = 2.0 * scene.diagonal() as f64;
+    let offset = 1e-5 * scene.diagonal() as f64;
+    let mut rng = Rng::for_pair(seed, u64::MAX, 0);
+    for _ in 0..LEAK_RAYS {
+        let at = cumulative.partition_point(|&s| s < rng.next_f64() * total);
+        let [a, b, c] = triangles[at.min(triangles.len() - 1)];
+        let n = (b - a).cross(c - a).normalize();
+        let (mut u, mut v) = (rng.next_f64(), rng.next_f64());
+        if u + v > 1.0 {
+            (u, v) = (1.0 - u, 1.0 - v);
+        }
+        let x = a + u * (b - a) + v * (c - a) + offset * n;
+        // A cosine-weighted direction: light leaves a diffuse surface so.
+        let (r, phi) = (rng.next_f64().sqrt(), 2.0 * PI * rng.next_f64());
+        let (t1, t2) = n.any_orthonormal_pair();
+        let d = r * phi.cos() * t1 + r * phi.sin() * t2 + (1.0 - r * r).sqrt() * n;
+        if !visibility.occluded(x.as_vec3(), (x + reach * d).as_vec3()) {
+            return Ok(());
+        }
+    }
+    Err(SolveError::NoSolution {
+        channel,
+        elements: scene.polygons.len(),
+    })
+}
+
 /// Solves a scene hierarchically.
 pub fn solve(
     scene: &Scene,
@@ -1342,6 +1396,7 @@ fn solve_then<T>(
             settings.link_tolerance, settings.min_edge
         )));
     }
+    check_solvable(scene, visibility, settings.seed)?;
     let mut s = Solver::new(scene, visibility, settings);
     let mut history = Vec::new();
     let mut iterations = 0;

@@ -23,6 +23,7 @@ mod progressive;
 pub use direct::Factorization;
 
 use crate::form_factor::FormFactors;
+use crate::mesh::basis::Basis;
 use crate::mesh::Mesh;
 use crate::progress::Progress;
 use crate::scene::Scene;
@@ -32,8 +33,8 @@ use std::time::Instant;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// Gauss-Seidel on scenes of up to [`AUTO_HIERARCHICAL_POLYGONS`] input polygons,
-    /// hierarchical above ([`Method::resolve`]).
+    /// Hierarchical for constant elements, Gauss-Seidel for higher-order ones
+    /// ([`Method::resolve`]).
     Auto,
     /// Jacobi iteration: every element gathers from the previous iterate.
     Jacobi,
@@ -78,19 +79,16 @@ impl std::fmt::Display for Method {
     }
 }
 
-/// Input polygons above which [`Method::Auto`] picks the hierarchical solver. Up to it the
-/// dense form factors classify blockers per polygon pair, and on the analytic plate cases
-/// they are the more accurate; above it every dense pair casts rays (a 1,000-triangle room
-/// took 12 times longer dense than hierarchical). On the Cornell box the hierarchical
-/// solver is now both faster and more accurate (BENCHMARKS.md says why `auto` has not
-/// moved yet).
-pub const AUTO_HIERARCHICAL_POLYGONS: usize = 128;
-
 impl Method {
-    /// The solver [`Method::Auto`] stands for on a scene of `polygons` input polygons.
-    pub fn resolve(self, polygons: usize) -> Method {
+    /// The solver [`Method::Auto`] stands for with elements of `basis`: the hierarchical
+    /// solver for constant elements, Gauss-Seidel for the higher-order bases, which only the
+    /// dense solvers take. On the Cornell box the hierarchical solver is both the faster and
+    /// the more accurate (0.97 % probe error in 2 s against the dense default's 1.5 % in
+    /// 3.9 s, one thread); on the analytic plate cases the dense factors are closer, but both
+    /// are far within the cases' accuracy (0.010 % against 0.026 %).
+    pub fn resolve(self, basis: Basis) -> Method {
         match self {
-            Method::Auto if polygons > AUTO_HIERARCHICAL_POLYGONS => Method::Hierarchical,
+            Method::Auto if basis == Basis::Constant => Method::Hierarchical,
             Method::Auto => Method::GaussSeidel,
             m => m,
         }
@@ -425,7 +423,11 @@ pub fn solve(
     progress: &Progress,
 ) -> Result<Solution, SolveError> {
     let start = Instant::now();
-    let method = settings.method.resolve(0);
+    // A matrix is already built: `auto` stands for the dense default here.
+    let method = match settings.method {
+        Method::Auto => Method::GaussSeidel,
+        m => m,
+    };
     settings.checked_tolerance(method)?;
     system.check_solvable()?;
     let (b, iterations, residual_history, ambient) = match method {
