@@ -163,7 +163,7 @@ fn cost(scene: &Scene, quality: Quality, settings: &Settings, limit: u64) -> Pre
     };
     let elements = target.max(scene.polygons.len());
     let bytes = if method == Method::Hierarchical {
-        pipeline::estimate_hierarchical_bytes(scene, elements)
+        pipeline::estimate_hierarchical_bytes(scene, elements, settings.hierarchy.link_tolerance)
     } else {
         pipeline::estimate_bytes(elements, method)
     };
@@ -264,7 +264,7 @@ mod tests {
         assert_eq!(default.method, Method::Hierarchical);
         assert_eq!(
             default.bytes,
-            pipeline::estimate_hierarchical_bytes(&scene, 2000)
+            pipeline::estimate_hierarchical_bytes(&scene, 2000, 3e-3)
         );
         let text = info.to_string();
         assert!(

@@ -81,7 +81,7 @@ pub fn deserialize_bytes<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Optio
 
 /// A job that would not fit in memory.
 #[derive(Debug, thiserror::Error)]
-#[error("{what} for {elements} elements needs {need}, above the memory limit of {limit}; at most {fit} elements fit: use --elements {fit} (or a larger --element-size, or raise --memory-limit)", need = human(*needed), limit = human(*limit))]
+#[error("{what} for {elements} elements needs {need}, above the memory limit of {limit}; {advice}", need = human(*needed), limit = human(*limit))]
 pub struct MemoryError {
     /// What would be allocated.
     pub what: String,
@@ -91,6 +91,6 @@ pub struct MemoryError {
     pub needed: u64,
     /// The limit, bytes.
     pub limit: u64,
-    /// Most elements that fit under the limit.
-    pub fit: usize,
+    /// What would fit instead, as the flags to give.
+    pub advice: String,
 }

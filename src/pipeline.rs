@@ -452,6 +452,7 @@ pub fn check_memory(n: usize, method: Method, limit: u64) -> Result<u64, MemoryE
     let per_square = estimate_bytes(1, method) as f64;
     let fit = (limit as f64 / per_square).sqrt().floor() as usize;
     Err(MemoryError {
+        advice: fewer_elements(fit),
         what: if method == Method::Direct {
             "the dense form factor matrix and its LU factorization".into()
         } else {
@@ -460,7 +461,6 @@ pub fn check_memory(n: usize, method: Method, limit: u64) -> Result<u64, MemoryE
         elements: n,
         needed,
         limit,
-        fit,
     })
 }
 
@@ -514,12 +514,61 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
     }
 }
 
-/// Bytes a hierarchical solution of `scene` is expected to need, with a display mesh of
-/// `display` elements: a fixed part (the ray caster's and the program's own), nodes, links
-/// and per-node values for each input polygon, and the display mesh. Measured on the
-/// generated rooms: 2.9 KiB per polygon at 930k polygons, 4.2 KiB at 93k.
-pub fn estimate_hierarchical_bytes(scene: &Scene, display: usize) -> u64 {
-    (64 << 20) + 3200 * scene.polygons.len() as u64 + 256 * display as u64
+/// The advice of a job with too many elements: `fit` is the most that fit.
+fn fewer_elements(fit: usize) -> String {
+    format!("at most {fit} elements fit: use --elements {fit} (or a larger --element-size, or raise --memory-limit)")
+}
+
+/// Link tolerance at which [`estimate_hierarchical_bytes`]'s figures were measured.
+const MEASURED_LINK_TOLERANCE: f64 = 3e-3;
+
+/// How the hierarchy's memory grows as the link tolerance `t` tightens, `(3e-3 / t)^0.7`
+/// below 3e-3 (looser tolerances take no credit). From 3e-3 to 7e-4 the peak grew 2.3
+/// times on `room-10k` (67 to 157 MiB), 1.8 times on `room-100k` (239 to 430 MiB) and 2.7
+/// times on the Cornell box (71 to 190 MiB); the factor is 2.8.
+fn links_growth(t: f64) -> f64 {
+    (MEASURED_LINK_TOLERANCE / t).max(1.0).powf(0.7)
+}
+
+/// Bytes a hierarchical solution of `scene` is expected to need at link tolerance
+/// `link_tolerance`, with a display mesh of `display` elements: a fixed part (the ray
+/// caster's and the program's own) and nodes, links and per-node values for each input
+/// polygon, both growing as the tolerance tightens ([`links_growth`]), and the display
+/// mesh. Measured on the generated rooms at 3e-3: 2.9 KiB per polygon at 930k polygons,
+/// 4.2 KiB at 93k.
+pub fn estimate_hierarchical_bytes(scene: &Scene, display: usize, link_tolerance: f64) -> u64 {
+    let links = ((64 << 20) + 3200 * scene.polygons.len() as u64) as f64;
+    (links * links_growth(link_tolerance)) as u64 + 256 * display as u64
+}
+
+/// What to change when a hierarchical job of `display` elements at link tolerance `t` does
+/// not fit under `limit` bytes: fewer display elements where the hierarchy alone fits, else
+/// a looser tolerance where one would do, else more memory.
+fn hierarchical_advice(scene: &Scene, display: usize, t: f64, limit: u64) -> String {
+    let hierarchy = estimate_hierarchical_bytes(scene, 0, t);
+    if hierarchy < limit {
+        return fewer_elements(((limit - hierarchy) / 256) as usize);
+    }
+    let loosest = estimate_hierarchical_bytes(scene, display, MEASURED_LINK_TOLERANCE);
+    if loosest < limit {
+        // Solve links_growth(t') = (limit - display part) / base for t'.
+        let base = estimate_hierarchical_bytes(scene, 0, MEASURED_LINK_TOLERANCE) as f64;
+        let room = (limit - 256 * display as u64) as f64;
+        let fits = MEASURED_LINK_TOLERANCE * (base / room).powf(1.0 / 0.7);
+        return format!(
+            "use --link-tolerance {:.1e} or looser (or raise --memory-limit)",
+            fits * 1.05
+        );
+    }
+    format!(
+        "its {} polygons alone need {}: raise --memory-limit",
+        scene.polygons.len(),
+        memory::human(estimate_hierarchical_bytes(
+            scene,
+            0,
+            MEASURED_LINK_TOLERANCE
+        ))
+    )
 }
 
 /// Hierarchical radiosity: links instead of a matrix, evaluated at the display mesh.
@@ -532,14 +581,15 @@ fn run_hierarchical(
     // Refuse before allocating what would not fit, the display mesh included.
     let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
     let (h, planned) = mesh::Domain::whole(scene).plan(settings.resolution)?;
-    let estimated_bytes = estimate_hierarchical_bytes(scene, planned);
+    let tolerance = settings.hierarchy.link_tolerance;
+    let estimated_bytes = estimate_hierarchical_bytes(scene, planned, tolerance);
     if estimated_bytes > limit {
         return Err(MemoryError {
             what: "the hierarchy and display mesh".into(),
             elements: planned,
             needed: estimated_bytes,
             limit,
-            fit: (planned as f64 * limit as f64 / estimated_bytes as f64) as usize,
+            advice: hierarchical_advice(scene, planned, tolerance, limit),
         }
         .into());
     }
@@ -1025,6 +1075,46 @@ mod tests {
         // A closed room (normals cancel) is seen from -z with +y up.
         let camera = default_camera(&crate::scene::cornell_box());
         assert!(camera.eye.z < 0.0 && camera.up == Vec3::Y, "{camera:?}");
+    }
+
+    #[test]
+    fn a_hierarchical_job_too_large_is_told_what_would_fit() {
+        let scene = crate::scene::generate::room(10_000);
+        let progress = Progress::none();
+        let refusal = |tolerance: f64, elements: usize, limit: u64| {
+            let mut settings = Settings::default();
+            settings.hierarchy.link_tolerance = tolerance;
+            settings.resolution = Resolution::ElementCount(elements);
+            settings.memory_limit = Some(limit);
+            match run(&scene, &settings, &progress) {
+                Err(Error::Memory(e)) => e,
+                other => panic!("not refused: {:?}", other.err()),
+            }
+        };
+        // Tighter tolerances need more.
+        let at = |t| estimate_hierarchical_bytes(&scene, 0, t);
+        assert!(at(7e-4) > 2 * at(3e-3) && at(1e-2) == at(3e-3));
+        // Too many display elements: the count that fits does.
+        let limit = at(3e-3) + (100 << 20);
+        let e = refusal(3e-3, 1_000_000, limit);
+        let fit: usize = e.advice.split(' ').nth(2).unwrap().parse().unwrap();
+        assert!(
+            estimate_hierarchical_bytes(&scene, fit, 3e-3) <= limit,
+            "{e}"
+        );
+        assert!(
+            estimate_hierarchical_bytes(&scene, fit + 1000, 3e-3) > limit,
+            "{e}"
+        );
+        // Too tight a tolerance: the one advised fits, with little to spare.
+        let limit = at(1e-3);
+        let e = refusal(5e-4, 2000, limit);
+        let advised: f64 = e.advice.split(' ').nth(2).unwrap().parse().unwrap();
+        let needed = estimate_hierarchical_bytes(&scene, 2000, advised);
+        assert!(needed <= limit && needed as f64 > 0.9 * limit as f64, "{e}");
+        // Too many polygons for any tolerance.
+        let e = refusal(3e-3, 2000, at(3e-3) / 2);
+        assert!(e.advice.contains("raise --memory-limit"), "{e}");
     }
 
     #[test]
