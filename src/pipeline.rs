@@ -533,9 +533,9 @@ fn links_growth(t: f64) -> f64 {
 /// Bytes a hierarchical solution of `scene` is expected to need at link tolerance
 /// `link_tolerance`, with a display mesh of `display` elements: a fixed part (the ray
 /// caster's and the program's own) and nodes, links and per-node values for each input
-/// polygon, both growing as the tolerance tightens ([`links_growth`]), and the display
-/// mesh. Measured on the generated rooms at 3e-3: 2.9 KiB per polygon at 930k polygons,
-/// 4.2 KiB at 93k.
+/// polygon, both growing as the tolerance tightens (as `(3e-3 / t)^0.7` below 3e-3), and
+/// the display mesh. Measured on the generated rooms at 3e-3: 2.9 KiB per polygon at 930k
+/// polygons, 4.2 KiB at 93k.
 pub fn estimate_hierarchical_bytes(scene: &Scene, display: usize, link_tolerance: f64) -> u64 {
     let links = ((64 << 20) + 3200 * scene.polygons.len() as u64) as f64;
     (links * links_growth(link_tolerance)) as u64 + 256 * display as u64

@@ -11,7 +11,7 @@ use radiosity::evaluate::{self, Matching};
 use radiosity::form_factor::kernel::point_to_polygon;
 use radiosity::mesh::hierarchy::NO_NODE;
 use radiosity::mesh::Resolution;
-use radiosity::pipeline::{self, Error, Settings};
+use radiosity::pipeline::{self, Error, Quality, Settings};
 use radiosity::progress::Progress;
 use radiosity::scene::{cornell_box, generate, Material, SceneBuilder};
 use radiosity::solve::{Method, SolveError};
@@ -292,6 +292,32 @@ fn agrees_with_the_dense_solver_on_the_cornell_box() {
     assert!(score.overall.rel_rms < 0.024, "{}", score.overall.rel_rms);
     let h = hier.report.hierarchy.as_ref().unwrap();
     assert!(h.leaves > 1000 && h.links > h.leaves, "{h:?}");
+}
+
+#[test]
+fn the_presets_buy_accuracy_with_links_on_the_cornell_box() {
+    // The default solver at each preset but `reference` (10 s): a tighter link tolerance
+    // and a finer display at each step.
+    let scene = cornell_box();
+    let probes = evaluate::load_probes(&data("cornell_box/probes.json")).unwrap();
+    let [preview, default, high] = [Quality::Preview, Quality::Default, Quality::High].map(|q| {
+        let out = run(&scene, &Settings::preset(q));
+        let h = out
+            .report
+            .hierarchy
+            .clone()
+            .expect("the hierarchical solver");
+        let score = evaluate::score(&out.lit, &probes, Matching::default());
+        (score.overall.rel_rms, h.links)
+    });
+    // Measured, seed 1: 5.78 %, 1.04 % and 0.69 % probe error; 67 k, 266 k and 626 k links.
+    assert!(preview.0 < 0.07, "preview {preview:?}");
+    assert!(default.0 < 0.011, "default {default:?}");
+    assert!(
+        high.0 < 0.8 * default.0,
+        "high {high:?} against default {default:?}"
+    );
+    assert!(preview.1 < default.1 && 2 * default.1 < high.1);
 }
 
 #[test]
