@@ -561,8 +561,7 @@ fn hierarchical_advice(scene: &Scene, display: usize, t: f64, limit: u64) -> Str
         );
     }
     format!(
-        "its {} polygons alone need {}: raise --memory-limit",
-        scene.polygons.len(),
+        "the hierarchy alone needs {} at any link tolerance: raise --memory-limit",
         memory::human(estimate_hierarchical_bytes(
             scene,
             0,

@@ -314,7 +314,7 @@ fn bad_inputs_fail_cleanly() {
     );
     run.fails(
         &args(&["render", "-o", "a.png"], &["--memory-limit", "1KiB"]),
-        "at most",
+        "raise --memory-limit",
         "a.png",
     );
     run.fails(
