@@ -122,6 +122,30 @@ fn light_and_grey(name: &str) -> (SceneBuilder, u32, u32) {
 }
 
 #[test]
+fn coplanar_squares_exchange_nothing_and_settle_in_one_pass() {
+    // Side by side in one plane, neither sees the other: no links, and the grey square stays
+    // dark. (Each pass refined again from the top cluster, to the most passes allowed.)
+    let (mut b, light, grey) = light_and_grey("coplanar");
+    let square = |x: f32| {
+        [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].map(|(u, v)| Vec3::new(x + u, v, 0.0))
+    };
+    b.face("light", square(0.0).to_vec(), light);
+    b.face("grey", square(1.0).to_vec(), grey);
+    let scene = b.build().unwrap();
+    let out = run(&scene, &hierarchical(50));
+    let h = out.report.hierarchy.as_ref().unwrap();
+    assert_eq!((h.links, h.passes), (0, 1), "{h:?}");
+    for (el, b) in out.mesh.elements.iter().zip(&out.solution.radiosity) {
+        let expected = if el.material == grey {
+            0.0
+        } else {
+            10.0 * std::f64::consts::PI
+        };
+        assert!((b[0] - expected).abs() < 1e-4, "{b:?}");
+    }
+}
+
+#[test]
 fn a_flat_cluster_of_emitters_lights_a_far_patch_by_its_cosine() {
     // A 1 m square light of 4 x 4 tiles 5 m above a 0.1 m floor patch: at a loose
     // tolerance the patch takes all of it through one link from the tiles' cluster, whose

@@ -1412,7 +1412,9 @@ fn solve_then<T>(
     refine_seconds += t.elapsed().as_secs_f64();
     let coarse = tolerance.max(BETWEEN_PASSES);
     let mut passes = 1;
-    loop {
+    // With no links, nothing sees anything: B stays E, and each pass would refine again from
+    // the top to find the same.
+    while !links.is_empty() {
         let sweeps = s.solve(&links, coarse, solver.max_iterations, &mut history)?;
         iterations += sweeps;
         progress.advance(Stage::Solve, passes as u64);
