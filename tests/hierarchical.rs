@@ -146,6 +146,21 @@ fn coplanar_squares_exchange_nothing_and_settle_in_one_pass() {
 }
 
 #[test]
+fn refinement_makes_at_most_the_passes_allowed() {
+    // The Cornell box settles after 3 passes at the default tolerance (measured).
+    let scene = cornell_box();
+    for (most, expected) in [(1, 1), (2, 2), (8, 3)] {
+        let mut s = Settings::preset(Quality::Preview);
+        s.hierarchy.link_tolerance = 3e-3;
+        s.hierarchy.max_passes = most;
+        let out = run(&scene, &s);
+        let h = out.report.hierarchy.as_ref().unwrap();
+        assert_eq!(h.passes, expected, "at most {most}: {h:?}");
+        assert!(out.report.solve.residual < 1e-3, "{:?}", out.report.solve);
+    }
+}
+
+#[test]
 fn a_flat_cluster_of_emitters_lights_a_far_patch_by_its_cosine() {
     // A 1 m square light of 4 x 4 tiles 5 m above a 0.1 m floor patch: at a loose
     // tolerance the patch takes all of it through one link from the tiles' cluster, whose

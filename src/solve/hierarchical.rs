@@ -1414,7 +1414,7 @@ fn solve_then<T>(
     let mut passes = 1;
     // With no links, nothing sees anything: B stays E, and each pass would refine again from
     // the top to find the same.
-    while !links.is_empty() {
+    while !links.is_empty() && passes < settings.max_passes {
         let sweeps = s.solve(&links, coarse, solver.max_iterations, &mut history)?;
         iterations += sweeps;
         progress.advance(Stage::Solve, passes as u64);
@@ -1430,16 +1430,13 @@ fn solve_then<T>(
             changes,
             "refined"
         );
+        // A pass that changes hardly anything settles the links and is not counted.
         if changes as f64 <= SETTLED * links.len() as f64 {
-            s.finish_visibility(&mut links);
             break;
         }
         passes += 1;
-        if passes > settings.max_passes {
-            s.finish_visibility(&mut links);
-            break;
-        }
     }
+    s.finish_visibility(&mut links);
     let t = Instant::now();
     // Sorted by receiver (as the solution keeps them), the final sweeps write the
     // irradiance in order; a split source's children take its place.
