@@ -72,6 +72,8 @@ pub struct PresetCost {
     pub method: Method,
     /// Elements (dense) or display elements (hierarchical), about.
     pub elements: usize,
+    /// The hierarchical solver's link tolerance; `None` for a dense solver.
+    pub link_tolerance: Option<f64>,
     /// Estimated bytes.
     pub bytes: u64,
     /// Whether that fits under the memory limit.
@@ -171,6 +173,8 @@ fn cost(scene: &Scene, quality: Quality, settings: &Settings, limit: u64) -> Pre
         quality,
         method,
         elements,
+        link_tolerance: (method == Method::Hierarchical)
+            .then_some(settings.hierarchy.link_tolerance),
         bytes,
         fits: bytes <= limit,
     }
@@ -222,11 +226,15 @@ impl fmt::Display for SceneInfo {
         )?;
         writeln!(f, "memory       limit {}", memory::human(self.memory_limit))?;
         for c in &self.presets {
+            let method = match c.link_tolerance {
+                Some(t) => format!("{}, link tolerance {t:.1e}", c.method),
+                None => c.method.to_string(),
+            };
             writeln!(
                 f,
-                "  {:<10} {:<13} about {:>9} elements {:>11}{}",
+                "  {:<10} {:<36} about {:>9} elements {:>11}{}",
                 format!("{:?}", c.quality).to_lowercase(),
-                c.method.to_string(),
+                method,
                 c.elements,
                 memory::human(c.bytes),
                 if c.fits { "" } else { "  (over the limit)" }
@@ -266,9 +274,10 @@ mod tests {
             default.bytes,
             pipeline::estimate_hierarchical_bytes(&scene, 2000, 3e-3)
         );
+        assert_eq!(default.link_tolerance, Some(3e-3));
         let text = info.to_string();
         assert!(
-            text.contains("cornell-box") && text.contains("hierarchical"),
+            text.contains("cornell-box") && text.contains("hierarchical, link tolerance 3.0e-3"),
             "{text}"
         );
     }
