@@ -527,8 +527,14 @@ const MEASURED_LINK_TOLERANCE: f64 = 3e-3;
 /// times on `room-10k` (67 to 157 MiB), 1.8 times on `room-100k` (239 to 430 MiB) and 2.7
 /// times on the Cornell box (71 to 190 MiB); the factor is 2.8.
 fn links_growth(t: f64) -> f64 {
-    (MEASURED_LINK_TOLERANCE / t).max(1.0).powf(0.7)
+    (MEASURED_LINK_TOLERANCE / t).max(1.0).powf(LINKS_EXPONENT)
 }
+
+/// The exponent of [`links_growth`].
+const LINKS_EXPONENT: f64 = 0.7;
+
+/// Bytes a hierarchical run's display mesh takes per element.
+const DISPLAY_BYTES: u64 = 256;
 
 /// Bytes a hierarchical solution of `scene` is expected to need at link tolerance
 /// `link_tolerance`, with a display mesh of `display` elements: a fixed part (the ray
@@ -538,7 +544,7 @@ fn links_growth(t: f64) -> f64 {
 /// polygons, 4.2 KiB at 93k.
 pub fn estimate_hierarchical_bytes(scene: &Scene, display: usize, link_tolerance: f64) -> u64 {
     let links = ((64 << 20) + 3200 * scene.polygons.len() as u64) as f64;
-    (links * links_growth(link_tolerance)) as u64 + 256 * display as u64
+    (links * links_growth(link_tolerance)) as u64 + DISPLAY_BYTES * display as u64
 }
 
 /// What to change when a hierarchical job of `display` elements at link tolerance `t` does
@@ -547,14 +553,16 @@ pub fn estimate_hierarchical_bytes(scene: &Scene, display: usize, link_tolerance
 fn hierarchical_advice(scene: &Scene, display: usize, t: f64, limit: u64) -> String {
     let hierarchy = estimate_hierarchical_bytes(scene, 0, t);
     if hierarchy < limit {
-        return fewer_elements(((limit - hierarchy) / 256) as usize);
+        return fewer_elements(((limit - hierarchy) / DISPLAY_BYTES) as usize);
     }
-    let loosest = estimate_hierarchical_bytes(scene, display, MEASURED_LINK_TOLERANCE);
-    if loosest < limit {
-        // Solve links_growth(t') = (limit - display part) / base for t'.
-        let base = estimate_hierarchical_bytes(scene, 0, MEASURED_LINK_TOLERANCE) as f64;
-        let room = (limit - 256 * display as u64) as f64;
-        let fits = MEASURED_LINK_TOLERANCE * (base / room).powf(1.0 / 0.7);
+    let (base, shown) = (
+        estimate_hierarchical_bytes(scene, 0, MEASURED_LINK_TOLERANCE),
+        DISPLAY_BYTES * display as u64,
+    );
+    if base + shown < limit {
+        // links_growth(t') = (limit - display) / base, solved for t'.
+        let growth = (limit - shown) as f64 / base as f64;
+        let fits = MEASURED_LINK_TOLERANCE / growth.powf(1.0 / LINKS_EXPONENT);
         return format!(
             "use --link-tolerance {:.1e} or looser (or raise --memory-limit)",
             fits * 1.05
@@ -562,11 +570,7 @@ fn hierarchical_advice(scene: &Scene, display: usize, t: f64, limit: u64) -> Str
     }
     format!(
         "the hierarchy alone needs {} at any link tolerance: raise --memory-limit",
-        memory::human(estimate_hierarchical_bytes(
-            scene,
-            0,
-            MEASURED_LINK_TOLERANCE
-        ))
+        memory::human(base)
     )
 }
 

@@ -69,7 +69,7 @@
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
 use crate::form_factor::link::{self, Link, ShadowRays, UNKNOWN};
 use crate::form_factor::lobe::{self, Lobe};
-use crate::form_factor::sample::Rng;
+use crate::form_factor::sample::{self, Rng};
 use crate::form_factor::{kernel, BURIED_FRACTION};
 use crate::mesh::contact::Footprints;
 use crate::mesh::hierarchy::{along, axis_weights, Hierarchy, NodeId, NO_NODE};
@@ -1347,11 +1347,7 @@ fn check_solvable(scene: &Scene, visibility: &Visibility, seed: u64) -> Result<(
         let at = cumulative.partition_point(|&s| s < rng.next_f64() * total);
         let [a, b, c] = triangles[at.min(triangles.len() - 1)];
         let n = (b - a).cross(c - a).normalize();
-        let (mut u, mut v) = (rng.next_f64(), rng.next_f64());
-        if u + v > 1.0 {
-            (u, v) = (1.0 - u, 1.0 - v);
-        }
-        let x = a + u * (b - a) + v * (c - a) + offset * n;
+        let x = sample::map_to_element(&[a, b, c], rng.next_f64(), rng.next_f64()) + offset * n;
         // A cosine-weighted direction: light leaves a diffuse surface so.
         let (r, phi) = (rng.next_f64().sqrt(), 2.0 * PI * rng.next_f64());
         let (t1, t2) = n.any_orthonormal_pair();
@@ -1641,7 +1637,7 @@ mod tests {
             let share = (0..32 * 32)
                 .filter(|&k| {
                     let (a, b) = ((k % 32) as f64 / 31.0, (k / 32) as f64 / 31.0);
-                    let x = crate::form_factor::sample::map_to_element(&grown, a, b);
+                    let x = sample::map_to_element(&grown, a, b);
                     s.footprints.covers(n.polygon, x)
                 })
                 .count() as f64
