@@ -745,20 +745,44 @@ impl Hierarchy {
         (0..self.nodes.len() as NodeId).filter(|&id| self.nodes[id as usize].is_leaf())
     }
 
-    /// The leaves as display cells, each split further (as [`Hierarchy::subdivide`] would)
-    /// until no edge is longer than `max_edge`, with the leaf each cell lies in; for
-    /// [`super::conforming`].
-    pub fn display_cells(&self, max_edge: f32) -> (Vec<super::Cell>, Vec<NodeId>) {
-        let (mut cells, mut leaves) = (Vec::new(), Vec::new());
+    /// The display cells: the leaves, except that four leaves are shown as their parent
+    /// where `whole(parent)` says so and the parent's edges are no longer than `max_edge`;
+    /// each cell split further (as [`Hierarchy::subdivide`] would) until no edge is longer
+    /// than `max_edge`. Returns the cells, for [`super::conforming`], with the patch each
+    /// shows.
+    pub fn display_cells(
+        &self,
+        max_edge: f32,
+        whole: impl Fn(NodeId) -> bool,
+    ) -> (Vec<super::Cell>, Vec<NodeId>) {
+        let longest = |corners: &[Vec3; 4], len: usize| {
+            (0..len)
+                .map(|k| corners[k].distance(corners[(k + 1) % len]))
+                .fold(0.0, f32::max)
+        };
+        // The parent a leaf is shown as, if any: one whose children are all leaves.
+        let shown_as = |leaf: NodeId| {
+            let p = self.nodes[leaf as usize].parent;
+            let parent = self.nodes.get(p as usize).filter(|n| n.is_patch())?;
+            let merged = (parent.children..parent.children + 4)
+                .all(|c| self.nodes[c as usize].is_leaf())
+                && longest(&parent.corners, parent.len as usize) <= max_edge
+                && whole(p);
+            merged.then_some((p, parent.children))
+        };
+        let (mut cells, mut shown) = (Vec::new(), Vec::new());
         let mut stack = Vec::new();
-        for id in self.leaves() {
+        for leaf in self.leaves() {
+            let id = match shown_as(leaf) {
+                // The parent once, at its first child.
+                Some((p, first)) if first == leaf => p,
+                Some(_) => continue,
+                None => leaf,
+            };
             let n = &self.nodes[id as usize];
             stack.push((n.corners, n.len as usize, n.depth));
             while let Some((corners, len, depth)) = stack.pop() {
-                let longest = (0..len)
-                    .map(|k| corners[k].distance(corners[(k + 1) % len]))
-                    .fold(0.0, f32::max);
-                if longest > max_edge && depth < DISPLAY_DEPTH {
+                if longest(&corners, len) > max_edge && depth < DISPLAY_DEPTH {
                     for (c, l) in super::split_cell(&corners, len) {
                         stack.push((c, l, depth + 1));
                     }
@@ -768,11 +792,11 @@ impl Hierarchy {
                         corners,
                         len,
                     });
-                    leaves.push(id);
+                    shown.push(id);
                 }
             }
         }
-        (cells, leaves)
+        (cells, shown)
     }
 
     /// The unsplit patches as a mesh of elements, in node order (corners not shared between
@@ -872,6 +896,40 @@ mod tests {
         // Projected areas: the red and green walls face each other, and the blocks' sides
         // cancel, so as much area faces +x as -x.
         assert!((c.projected[0] - c.projected[1]).abs() < 0.05 * c.projected[0]);
+    }
+
+    #[test]
+    fn display_cells_show_four_alike_leaves_as_their_parent_and_tile_the_polygon() {
+        // The unit square split twice in one corner: three quarter leaves and four
+        // sixteenth leaves under the fourth quarter.
+        let scene = crate::scene::unit_square_builder().0.build().unwrap();
+        let mut h = Hierarchy::new(&scene);
+        let root = h.roots_of(0)[0];
+        let quarter = h.subdivide(root);
+        let sixteenth = h.subdivide(quarter);
+        let area = |cells: &[crate::mesh::Cell]| -> f32 {
+            cells.iter().map(|c| area_of(&c.corners[..c.len])).sum()
+        };
+        // Alike: the sixteenths are shown as their quarter, the quarters are not merged
+        // again (their children are not all leaves).
+        let (cells, mut shown) = h.display_cells(1.0, |_| true);
+        shown.sort();
+        assert_eq!(shown, [quarter, quarter + 1, quarter + 2, quarter + 3]);
+        assert!((area(&cells) - 1.0).abs() < 1e-6);
+        // Not alike, or the quarter longer than the display's edge: every leaf, and with
+        // a quarter of the unit edge, the three large leaves split once more.
+        let leaves: Vec<NodeId> = [quarter + 1, quarter + 2, quarter + 3]
+            .into_iter()
+            .chain(sixteenth..sixteenth + 4)
+            .collect();
+        let (cells, mut shown) = h.display_cells(1.0, |_| false);
+        shown.sort();
+        assert_eq!(shown, leaves);
+        let (cells_fine, shown_fine) = h.display_cells(0.25, |_| true);
+        assert_eq!(shown_fine.len(), 3 * 4 + 4);
+        for cells in [cells, cells_fine] {
+            assert!((area(&cells) - 1.0).abs() < 1e-6);
+        }
     }
 
     #[test]

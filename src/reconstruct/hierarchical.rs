@@ -23,12 +23,17 @@
 //! centre `c_S`; nearer (within three radii), the same expanded about its children's
 //! centres, `sum_k A_k K(x, c_k) (B_k - B_S) + grad_y K(x, c_k) . M_k`; nearer still
 //! (within 1.5 radii), it is taken from its children.
+//!
+//! The points are the corners of the display cells: the leaves, except that four leaves
+//! whose radiosities `B_k` all lie within [`ALIKE`] of their parent's, `|B_k - B_P| <= 0.05
+//! max(B_P)`, are shown as their parent.
 
 use crate::form_factor::link::{self, Link};
 use crate::form_factor::lobe;
 use crate::form_factor::sample::Rng;
 use crate::form_factor::{clear_toward, kernel, shoot};
 use crate::mesh::hierarchy::{NodeId, NO_NODE};
+use crate::mesh::Cell;
 use crate::solve::hierarchical::{max3, HierarchicalSolution, MORE_RAYS};
 use crate::visibility::Visibility;
 use glam::DVec3;
@@ -75,6 +80,33 @@ const PENUMBRA_RAYS: usize = 10;
 /// display vertex 9.5 % to 3.7 % (3.6 % reaching four times the radius; every cluster
 /// above the root took seven times the links and made `room-10k` worse).
 const NEAR_CLUSTERS: f32 = 2.0;
+
+/// Four leaves whose radiosities (each channel) all lie within this fraction of their
+/// parent's largest channel are shown as their parent. The refinement splits a receiver
+/// where a link's transfer is uncertain, which need not be where its radiosity varies, and
+/// the display evaluates the solution at each cell's corners: where the four came out alike,
+/// their split buys the display little. Cornell box, sixteen seeds, link tolerance 3e-3:
+/// 0.971 % probe error with every leaf shown (43 k vertices), 1.008 % with these merged
+/// (16 k vertices, the display's time halved), 1.007 % at 0.03; merging parents into
+/// grandparents as well, at 0.03, gave 1.036 % (six seeds) for as many vertices. The
+/// floor's penumbrae lose most. The time saved buys a tighter link tolerance: at 2.5e-3,
+/// 0.937 % for 0.82x the time of all leaves at 3e-3.
+pub const ALIKE: f64 = 0.05;
+
+/// The display cells of `solution`: its leaves, four shown as their parent where they are
+/// alike (see [`ALIKE`]) and the parent's edges are no longer than `max_edge`, each cell
+/// split until no edge is longer than `max_edge`; with the patch each cell shows.
+pub fn display_cells(solution: &HierarchicalSolution, max_edge: f32) -> (Vec<Cell>, Vec<NodeId>) {
+    let h = &solution.hierarchy;
+    h.display_cells(max_edge, |parent| {
+        let b = solution.radiosity[parent as usize];
+        let spread = ALIKE * max3(b);
+        h.children(parent).all(|c| {
+            let child = solution.radiosity[c as usize];
+            (0..3).all(|k| (child[k] - b[k]).abs() <= spread)
+        })
+    })
+}
 
 /// A point on a surface.
 #[derive(Clone, Copy, Debug)]
