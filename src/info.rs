@@ -272,12 +272,12 @@ mod tests {
         assert_eq!(default.method, Method::Hierarchical);
         assert_eq!(
             default.bytes,
-            pipeline::estimate_hierarchical_bytes(&scene, 2000, 2.5e-3)
+            pipeline::estimate_hierarchical_bytes(&scene, 2000, 3e-3)
         );
-        assert_eq!(default.link_tolerance, Some(2.5e-3));
+        assert_eq!(default.link_tolerance, Some(3e-3));
         let text = info.to_string();
         assert!(
-            text.contains("cornell-box") && text.contains("hierarchical, link tolerance 2.5e-3"),
+            text.contains("cornell-box") && text.contains("hierarchical, link tolerance 3.0e-3"),
             "{text}"
         );
     }

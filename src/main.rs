@@ -93,7 +93,7 @@ struct Common {
     #[arg(default_value = "cornell-box")]
     scene: String,
     /// Quality preset. preview: link tolerance 1e-2, 400 display elements, averaged
-    /// vertices; default: 2.5e-3, 2000 elements, gathered (dense solvers: on a 2x finer
+    /// vertices; default: 3e-3, 2000 elements, gathered (dense solvers: on a 2x finer
     /// display mesh); high: 1.5e-3, 4000 elements; reference: 7e-4, 16000 elements, 16
     /// display rays. 4 shadow rays per link or element pair
     /// [default: default, or a scene file's]

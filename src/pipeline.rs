@@ -30,8 +30,8 @@ use std::time::Instant;
 pub enum Quality {
     /// Quick look: coarse links (tolerance 1e-2), averaged vertices: 5.9 % in 0.35 s.
     Preview,
-    /// Validated default: link tolerance 2.5e-3, a gathered display of 2,000 elements:
-    /// 0.95 % in 1.8 s.
+    /// Validated default: link tolerance 3e-3, a gathered display of 2,000 elements:
+    /// 0.96 % in 1.8 s.
     Default,
     /// Finer: link tolerance 1.5e-3, 4,000 display elements: 0.69 % in 4.6 s.
     High,
@@ -97,7 +97,7 @@ impl Settings {
         // display's reconstruction and refinement, and the hierarchical link tolerance.
         let (elements, rays, display_rays, method, subdivision, link_tolerance) = match quality {
             Quality::Preview => (400, 4, 4, reconstruct::Method::Average, 1, 1e-2),
-            Quality::Default => (2000, 4, 4, reconstruct::Method::Gather, 2, 2.5e-3),
+            Quality::Default => (2000, 4, 4, reconstruct::Method::Gather, 2, 3e-3),
             Quality::High => (4000, 4, 4, reconstruct::Method::Gather, 2, 1.5e-3),
             Quality::Reference => (16000, 4, 16, reconstruct::Method::Gather, 2, 7e-4),
         };

@@ -349,7 +349,7 @@ fn the_presets_buy_accuracy_with_links_on_the_cornell_box() {
         let score = evaluate::score(&out.lit, &probes, Matching::default());
         (score.overall.rel_rms, h.links)
     });
-    // Measured, seed 1: 5.84 %, 0.93 % and 0.69 % probe error; 67 k, 321 k and 626 k links.
+    // Measured, seed 1: 5.83 %, 0.92 % and 0.72 % probe error; 67 k, 266 k and 626 k links.
     assert!(preview.0 < 0.07, "preview {preview:?}");
     assert!(default.0 < 0.011, "default {default:?}");
     assert!(

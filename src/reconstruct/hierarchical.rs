@@ -26,7 +26,8 @@
 //!
 //! The points are the corners of the display cells: the leaves, except that four leaves
 //! whose radiosities `B_k` all lie within [`ALIKE`] of their parent's, `|B_k - B_P| <= 0.05
-//! max(B_P)`, are shown as their parent.
+//! max(B_P)`, and that no shadow crosses (no link of theirs or of the parent's is partly
+//! visible) are shown as their parent.
 
 use crate::form_factor::link::{self, Link};
 use crate::form_factor::lobe;
@@ -82,29 +83,35 @@ const PENUMBRA_RAYS: usize = 10;
 const NEAR_CLUSTERS: f32 = 2.0;
 
 /// Four leaves whose radiosities (each channel) all lie within this fraction of their
-/// parent's largest channel are shown as their parent. The refinement splits a receiver
-/// where a link's transfer is uncertain, which need not be where its radiosity varies, and
-/// the display evaluates the solution at each cell's corners: where the four came out alike,
-/// their split buys the display little. Cornell box, sixteen seeds, link tolerance 3e-3:
-/// 0.971 % probe error with every leaf shown (43 k vertices), 1.008 % with these merged
-/// (16 k vertices, the display's time halved), 1.007 % at 0.03; merging parents into
-/// grandparents as well, at 0.03, gave 1.036 % (six seeds) for as many vertices. The
-/// floor's penumbrae lose most. The time saved buys a tighter link tolerance: at 2.5e-3,
-/// 0.937 % for 0.82x the time of all leaves at 3e-3.
+/// parent's largest channel, and that no shadow crosses, are shown as their parent. The
+/// refinement splits a receiver where a link's transfer is uncertain, which need not be
+/// where its radiosity varies, and the display evaluates the solution at each cell's
+/// corners: where the four came out alike, their split buys the display little. Where a
+/// link of theirs or of their parent's is partly visible, a shadow's edge may run through
+/// them that their means hide. Cornell box, sixteen seeds: 0.971 % probe error with every
+/// leaf shown (43 k vertices), 0.959 % with these merged (19.6 k vertices); merging where
+/// alike alone, 1.008 % (16 k vertices: the floor's penumbrae lost most, 1.65 % to 2.03 %,
+/// against 1.57 % now), and 1.007 % at 0.03; merging parents into grandparents as well, at
+/// 0.03, 1.036 % (six seeds) for as many vertices.
 pub const ALIKE: f64 = 0.05;
 
 /// The display cells of `solution`: its leaves, four shown as their parent where they are
-/// alike (see [`ALIKE`]) and the parent's edges are no longer than `max_edge`, each cell
-/// split until no edge is longer than `max_edge`; with the patch each cell shows.
+/// alike and unshadowed (see [`ALIKE`]) and the parent's edges are no longer than
+/// `max_edge`, each cell split until no edge is longer than `max_edge`; with the patch each
+/// cell shows.
 pub fn display_cells(solution: &HierarchicalSolution, max_edge: f32) -> (Vec<Cell>, Vec<NodeId>) {
     let h = &solution.hierarchy;
+    let shadowed = |id: NodeId| {
+        (solution.links_of(id).iter()).any(|l| l.visibility > 0.0 && l.visibility < 1.0)
+    };
     h.display_cells(max_edge, |parent| {
         let b = solution.radiosity[parent as usize];
         let spread = ALIKE * max3(b);
-        h.children(parent).all(|c| {
-            let child = solution.radiosity[c as usize];
-            (0..3).all(|k| (child[k] - b[k]).abs() <= spread)
-        })
+        !shadowed(parent)
+            && h.children(parent).all(|c| {
+                let child = solution.radiosity[c as usize];
+                !shadowed(c) && (0..3).all(|k| (child[k] - b[k]).abs() <= spread)
+            })
     })
 }
 

@@ -81,7 +81,7 @@ use std::f64::consts::PI;
 use std::time::Instant;
 
 /// Relative residual at which the hierarchical solver stops unless told otherwise. Each
-/// link is allowed an error of the link tolerance (2.5e-3 by default), so solving much
+/// link is allowed an error of the link tolerance (3e-3 by default), so solving much
 /// further buys nothing: against 1e-6, `room-100k` takes 20 sweeps rather than 27 (2.03
 /// against 2.60 s) with a mean vertex change of 0.07 %, `room-10k`'s error against a tight
 /// solution moves from 3.367/3.379/3.441 % to 3.368/3.380/3.442 % (three seeds) and the
@@ -160,7 +160,7 @@ const STEADY: f64 = 0.05;
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HierarchicalSettings {
-    /// Tolerance of a link's error: its radiosity error relative to the receiver's, weighted by the square root of the receiver's share of the area. Default 2.5e-3.
+    /// Tolerance of a link's error: its radiosity error relative to the receiver's, weighted by the square root of the receiver's share of the area. Default 3e-3.
     pub link_tolerance: f64,
     /// Smallest patch edge, as a fraction of the scene's bounding-box diagonal. Default 1/200.
     pub min_edge: f64,
@@ -175,7 +175,7 @@ pub struct HierarchicalSettings {
 impl Default for HierarchicalSettings {
     fn default() -> Self {
         HierarchicalSettings {
-            link_tolerance: 2.5e-3,
+            link_tolerance: 3e-3,
             min_edge: 1.0 / 200.0,
             shadow_rays: 4,
             max_passes: 8,
