@@ -28,14 +28,14 @@ use std::time::Instant;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Quality {
-    /// Quick look: coarse links (tolerance 1e-2), averaged vertices: 5.9 % in 0.35 s.
+    /// Quick look: coarse links (tolerance 1e-2), averaged vertices: 6.0 % in 0.35 s.
     Preview,
     /// Validated default: link tolerance 3e-3, a gathered display of 2,000 elements:
     /// 0.96 % in 1.8 s.
     Default,
-    /// Finer: link tolerance 1.5e-3, 4,000 display elements: 0.69 % in 4.6 s.
+    /// Finer: link tolerance 1.5e-3, 4,000 display elements: 0.71 % in 4.0 s.
     High,
-    /// Link tolerance 7e-4, 16,000 display elements, 16 display rays: 0.49 % in 10 s.
+    /// Link tolerance 7e-4, 16,000 display elements, 16 display rays: 0.49 % in 8.6 s.
     /// With the dense method (`--solver gauss-seidel`): 0.30 % in about 3 minutes, 1 GiB.
     Reference,
 }
