@@ -614,7 +614,7 @@ fn run_hierarchical(
     // resolution's element size, and is made conforming so that neighbours split to
     // different depths leave no cracks.
     let t = Instant::now();
-    let (cells, leaves) = reconstruct::hierarchical::display_cells(&solved, h as f32);
+    let (cells, shown) = reconstruct::hierarchical::display_cells(&solved, h as f32);
     let (display, cell_of) = mesh::conforming(scene, &cells, mesh::EdgePoints::Midpoints);
     drop(cells);
     let mesh_report = MeshReport {
@@ -630,7 +630,7 @@ fn run_hierarchical(
             let t = Instant::now();
             let values: Vec<[f64; 3]> = cell_of
                 .iter()
-                .map(|&c| solved.radiosity[leaves[c as usize] as usize])
+                .map(|&c| solved.radiosity[shown[c as usize] as usize])
                 .collect();
             reconstruct::averaged(&display, &values, t)
         }
