@@ -356,7 +356,7 @@ fn the_presets_buy_accuracy_with_links_on_the_cornell_box() {
         high.0 < 0.8 * default.0,
         "high {high:?} against default {default:?}"
     );
-    assert!(preview.1 < default.1 && 3 * default.1 < 2 * high.1);
+    assert!(preview.1 < default.1 && 2 * default.1 < high.1);
 }
 
 #[test]
