@@ -456,7 +456,7 @@ fn the_closed_room_absorbs_what_it_emits() {
     assert!(h.cluster_links > 0, "{h:?}");
     // The display follows the leaves (the floor alone is one polygon split into hundreds),
     // four alike shown as one: at least a quarter as many display cells as leaves, each at
-    // least one displayed triangle. Measured: 56.9 k leaves, 19.6 k display elements.
+    // least one displayed triangle. Measured: 52.3 k leaves, 18.5 k display elements.
     assert!(
         out.lit.triangles.len() >= out.report.mesh.elements
             && 4 * out.report.mesh.elements >= h.leaves,

@@ -760,24 +760,29 @@ impl Hierarchy {
                 .map(|k| corners[k].distance(corners[(k + 1) % len]))
                 .fold(0.0, f32::max)
         };
-        // The parent a leaf is shown as, if any: one whose children are all leaves.
-        let shown_as = |leaf: NodeId| {
-            let p = self.nodes[leaf as usize].parent;
-            let parent = self.nodes.get(p as usize).filter(|n| n.is_patch())?;
-            let merged = (parent.children..parent.children + 4)
-                .all(|c| self.nodes[c as usize].is_leaf())
+        // Whether a parent whose children are all leaves is shown whole, asked at its first
+        // child: its siblings follow that one among the leaves.
+        let merges = |p: NodeId| {
+            let parent = &self.nodes[p as usize];
+            self.children(p).all(|c| self.nodes[c as usize].is_leaf())
                 && longest(&parent.corners, parent.len as usize) <= max_edge
-                && whole(p);
-            merged.then_some((p, parent.children))
+                && whole(p)
         };
         let (mut cells, mut shown) = (Vec::new(), Vec::new());
         let mut stack = Vec::new();
+        let mut merged = None;
         for leaf in self.leaves() {
-            let id = match shown_as(leaf) {
-                // The parent once, at its first child.
-                Some((p, first)) if first == leaf => p,
-                Some(_) => continue,
-                None => leaf,
+            let p = self.nodes[leaf as usize].parent;
+            let first_child = p != NO_NODE
+                && self.nodes[p as usize].is_patch()
+                && self.nodes[p as usize].children == leaf;
+            let id = if merged == Some(p) {
+                continue;
+            } else if first_child && merges(p) {
+                merged = Some(p);
+                p
+            } else {
+                leaf
             };
             let n = &self.nodes[id as usize];
             stack.push((n.corners, n.len as usize, n.depth));
