@@ -8,7 +8,8 @@
 //! point kernel `K_i` between its ends (the visibility that multiplies the kernel's
 //! integral, not the one averaged over the source's area; see
 //! [`super::Shot::fraction`]). The kernel's spread over the receiver's corners bounds how
-//! far the receiver's irradiance varies over it.
+//! far the receiver's irradiance varies over it. A cluster end's rays end on a few points
+//! drawn once per cluster ([`ClusterPoints`]).
 //!
 //! Where a cluster takes part, surfaces are far enough apart to be treated as points: the
 //! irradiance at a patch of normal `n` from a cluster `S` in direction `w` at distance `d` is
@@ -28,7 +29,9 @@ use crate::mesh::hierarchy::{axis_weights, Hierarchy, Node, NodeId};
 use crate::visibility::shaft::Shaft;
 use crate::visibility::Visibility;
 use glam::{DVec3, Vec3};
+use std::cell::RefCell;
 use std::f64::consts::PI;
+use std::ops::Range;
 
 /// Visibility not estimated yet (the link carried no power when it was made).
 pub const UNKNOWN: f32 = f32::NAN;
@@ -427,19 +430,94 @@ pub fn parts_correction(h: &Hierarchy, r: NodeId, s: NodeId) -> f64 {
 
 /// A random point on a node's surfaces (area-uniform) and the normal there.
 pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) {
-    let mut n = h.node(id);
-    if !n.is_patch() {
-        let roots = &h.clusters[n.children as usize].roots;
-        let (lo, hi) = (
-            h.area_prefix[roots.start as usize],
-            h.area_prefix[roots.end as usize],
-        );
-        let target = lo + rng.next_f64() * (hi - lo);
-        n = h.node(h.root_at_area(roots.clone(), target));
+    let n = h.node(id);
+    if n.is_patch() {
+        return point_on(n, rng);
     }
+    let roots = &h.clusters[n.children as usize].roots;
+    let (lo, hi) = (
+        h.area_prefix[roots.start as usize],
+        h.area_prefix[roots.end as usize],
+    );
+    point_at_area(h, roots.clone(), lo + rng.next_f64() * (hi - lo), rng)
+}
+
+/// A random point (area-uniform) on the root among `roots` whose share of the running
+/// area holds `t` ([`Hierarchy::root_at_area`]), and the normal there.
+fn point_at_area(h: &Hierarchy, roots: Range<u32>, t: f64, rng: &mut Rng) -> (DVec3, DVec3) {
+    point_on(h.node(h.root_at_area(roots, t)), rng)
+}
+
+/// A random point on patch `n` (area-uniform) and its normal.
+fn point_on(n: &Node, rng: &mut Rng) -> (DVec3, DVec3) {
     let (c, len) = n.corners_f64();
     let p = sample::map_to_element(&c[..len], rng.next_f64(), rng.next_f64());
     (p, n.normal.as_dvec3())
+}
+
+/// Points a cluster's shadow rays end on, a power of two (see [`ClusterPoints`]).
+pub const CLUSTER_POINTS: usize = 16;
+
+/// A cluster's points: position and normal.
+type PointSet = [(Vec3, Vec3); CLUSTER_POINTS];
+
+/// The points that shadow rays with a cluster end end on: [`CLUSTER_POINTS`] of them per
+/// cluster, stratified by area over its surfaces, drawn the first time the cluster is an
+/// end and kept. A cluster is an end of many estimates (about thirty each on `room-100k`),
+/// and a fresh area-weighted point for every try of each would cost a search of the
+/// cluster's running area and a patch read from anywhere in memory; kept, they cost one
+/// read. An estimate takes them in a random order without repeats, so that its sixteen
+/// tries for a pair of points that face each other (four rays, four tries each) try each
+/// point once. Each estimate is then one of the visibility over the cluster's points
+/// rather than over its surfaces, the points a stratified sample of the cluster.
+pub struct ClusterPoints {
+    seed: u64,
+    /// Per cluster: which block of [`CLUSTER_POINTS`] in `points` is its, or [`NO_SET`].
+    index: Vec<u32>,
+    points: Vec<(Vec3, Vec3)>,
+}
+
+/// A cluster whose points are not drawn yet.
+const NO_SET: u32 = u32::MAX;
+
+impl ClusterPoints {
+    /// None drawn yet, for a hierarchy of `clusters` clusters; `seed` decides the points.
+    pub fn new(clusters: usize, seed: u64) -> ClusterPoints {
+        ClusterPoints {
+            seed,
+            index: vec![NO_SET; clusters],
+            points: Vec::new(),
+        }
+    }
+
+    /// The points of cluster `id`, drawn on first use.
+    fn of(&mut self, h: &Hierarchy, id: NodeId) -> PointSet {
+        let slot = h.node(id).children as usize;
+        if self.index[slot] == NO_SET {
+            self.index[slot] = (self.points.len() / CLUSTER_POINTS) as u32;
+            let mut rng = Rng::for_pair(self.seed ^ 0x636c_7573, id as u64, 0);
+            let roots = h.clusters[slot].roots.clone();
+            let (lo, hi) = (
+                h.area_prefix[roots.start as usize],
+                h.area_prefix[roots.end as usize],
+            );
+            for k in 0..CLUSTER_POINTS {
+                let t = lo + (k as f64 + rng.next_f64()) / CLUSTER_POINTS as f64 * (hi - lo);
+                let (p, n) = point_at_area(h, roots.clone(), t, &mut rng);
+                self.points.push((p.as_vec3(), n.as_vec3()));
+            }
+        }
+        let at = self.index[slot] as usize * CLUSTER_POINTS;
+        let mut set = [(Vec3::ZERO, Vec3::ZERO); CLUSTER_POINTS];
+        set.copy_from_slice(&self.points[at..at + CLUSTER_POINTS]);
+        set
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> u64 {
+        (self.index.capacity() * 4 + self.points.capacity() * std::mem::size_of::<(Vec3, Vec3)>())
+            as u64
+    }
 }
 
 /// How a link's shadow rays are cast.
@@ -450,6 +528,8 @@ pub struct ShadowRays<'a> {
     pub offset: f64,
     /// Where on a patch receiver a ray may start (not under a solid standing on it).
     pub open: &'a dyn Fn(DVec3) -> bool,
+    /// Where a cluster end's rays end.
+    pub cluster_points: &'a RefCell<ClusterPoints>,
 }
 
 /// Fraction of `rays` shadow rays between random points of `r` and `s` that arrive, and
@@ -532,8 +612,9 @@ pub fn visibility_slope(
 /// pairs of points in front of both ends count: the kernel (patches) and the projected
 /// areas and bins (clusters) already weigh each end by its cosine, so a ray from the back
 /// of a sphere through its own front would count the sphere's shape twice. Ends on patches
-/// are stratified; a cluster end is drawn again, up to four times, until the
-/// pair faces. Ends are lifted by `offset` off their surfaces, toward the other end.
+/// are stratified; a cluster end takes the cluster's next kept point ([`ClusterPoints`]),
+/// up to four times, until the pair faces. Ends are lifted by `offset` off their surfaces,
+/// toward the other end.
 ///
 /// A patch receiver's rays start only where `shadow.open` holds (not under a solid standing
 /// on it): a stratified point that is covered is drawn again, uniformly, up to
@@ -585,17 +666,26 @@ fn cast(
     };
     let (sphere_r, sphere_s) = (sphere(r), sphere(s));
     let faces = |(x, n): (DVec3, DVec3), (c, radius): (DVec3, f64)| n.dot(c - x) + radius > 0.0;
+    // A cluster end's points, and the order an estimate takes them in: a random start and
+    // an odd stride, coprime with their power-of-two count.
+    let mut points = shadow.cluster_points.borrow_mut();
+    let mut take = [r, s].map(|id| {
+        let set = (!h.node(id).is_patch()).then(|| points.of(h, id));
+        let (start, stride) = (rng.next_u64() as usize, rng.next_u64() as usize | 1);
+        (set, start, stride)
+    });
+    drop(points);
     for q in 0..rays {
         if ends[0].get(q).is_some_and(|x| x.x.is_nan()) {
             continue;
         }
-        let end = |k: usize, id: NodeId, rng: &mut Rng| {
-            let n = h.node(id);
-            if n.is_patch() {
-                (ends[k][q], n.normal.as_dvec3())
-            } else {
-                sample_point(h, id, rng)
+        let mut end = |k: usize, id: NodeId| match &mut take[k] {
+            (Some(set), next, stride) => {
+                let (p, n) = set[*next % CLUSTER_POINTS];
+                *next = next.wrapping_add(*stride);
+                (p.as_dvec3(), n.as_dvec3())
             }
+            (None, _, _) => (ends[k][q], h.node(id).normal.as_dvec3()),
         };
         // A patch end's point is the same for every draw of this ray.
         let hopeless = [(0, r, sphere_s), (1, s, sphere_r)]
@@ -608,11 +698,11 @@ fn cast(
             continue;
         }
         for _ in 0..draws {
-            let (x, nx) = end(0, r, rng);
+            let (x, nx) = end(0, r);
             if !faces((x, nx), sphere_s) {
                 continue;
             }
-            let (y, ny) = end(1, s, rng);
+            let (y, ny) = end(1, s);
             let d = y - x;
             let (fx, fy) = (d.dot(nx), -d.dot(ny));
             if fx <= 0.0 || fy <= 0.0 {
@@ -699,10 +789,12 @@ mod tests {
         let covered = footprints.covered(0, &h.node(floor).corners[..h.node(floor).len as usize]);
         assert!((covered - 0.8).abs() < 1e-6, "{covered}");
         let open = |x: DVec3| !footprints.covers(0, x);
+        let points = RefCell::new(ClusterPoints::new(h.clusters.len(), 0));
         let shadow = |open| ShadowRays {
             caster: &rays,
             offset: 1e-5,
             open,
+            cluster_points: &points,
         };
         let mut rng = Rng::for_pair(1, 2, 3);
         let (v, cast) = visibility(&h, floor, source, 16, &mut rng, &shadow(&open));
@@ -719,6 +811,32 @@ mod tests {
             g.x > 0.2 && g.y.abs() < 0.5 * g.x && g.z.abs() < 1e-6,
             "{g}"
         );
+    }
+
+    #[test]
+    fn cluster_points_are_stratified_by_area_and_kept() {
+        // Two squares of areas 1 and 3 under one cluster: the sixteen strata of the running
+        // area put exactly four points on the first, each on its surface, facing its way.
+        let p = Vec3::new;
+        let small = vec![p(0., 0., 0.), p(1., 0., 0.), p(1., 1., 0.), p(0., 1., 0.)];
+        let large = vec![p(0., 0., 1.), p(0., 1., 1.), p(3., 1., 1.), p(3., 0., 1.)];
+        let (_, h, _) = faces_with_rays(vec![("small", small), ("large", large)]);
+        assert!(!h.node(h.top).is_patch());
+        let mut kept = ClusterPoints::new(h.clusters.len(), 9);
+        let set = kept.of(&h, h.top);
+        let on_small = set.iter().filter(|(x, _)| x.z.abs() < 1e-6).count();
+        assert_eq!(on_small, CLUSTER_POINTS / 4);
+        for (x, n) in set {
+            let (z, inside) = if x.z.abs() < 1e-6 {
+                (Vec3::Z, x.x <= 1.0)
+            } else {
+                (-Vec3::Z, (x.z - 1.0).abs() < 1e-6 && x.x <= 3.0)
+            };
+            assert!(inside && (0.0..=1.0).contains(&x.y) && n == z, "{x} {n}");
+        }
+        // Drawn once: the same points again, and the memory they take counted.
+        assert_eq!(kept.of(&h, h.top), set);
+        assert!(kept.bytes() >= (CLUSTER_POINTS * 24) as u64);
     }
 
     #[test]
@@ -745,10 +863,12 @@ mod tests {
         let (_, h, rays) =
             faces_with_rays(faces.map(|(name, quad)| (name, quad.to_vec())).to_vec());
         let (source, receiver) = (h.roots_of(0)[0], h.roots_of(1)[0]);
+        let points = RefCell::new(ClusterPoints::new(h.clusters.len(), 0));
         let shadow = ShadowRays {
             caster: &rays,
             offset: 1e-6,
             open: &|_| true,
+            cluster_points: &points,
         };
         let (v, cast) = visibility(
             &h,

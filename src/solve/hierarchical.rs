@@ -67,7 +67,7 @@
 //! nearer a source, or less hidden from it, takes more of its light.
 
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
-use crate::form_factor::link::{self, Link, ShadowRays, UNKNOWN};
+use crate::form_factor::link::{self, ClusterPoints, Link, ShadowRays, UNKNOWN};
 use crate::form_factor::lobe::{self, Lobe};
 use crate::form_factor::sample::{self, Rng};
 use crate::form_factor::{kernel, BURIED_FRACTION};
@@ -77,6 +77,7 @@ use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
 use crate::visibility::Visibility;
 use glam::{DVec3, Vec3};
+use std::cell::RefCell;
 use std::f64::consts::PI;
 use std::time::Instant;
 
@@ -293,6 +294,8 @@ struct Solver<'a> {
     uncovered: Vec<f32>,
     /// Per patch: whether it lies near a footprint's edge ([`Solver::near_contact`]).
     near_contact: Vec<bool>,
+    /// Where the shadow rays of links with a cluster end end.
+    cluster_points: RefCell<ClusterPoints>,
     rays: u64,
 }
 
@@ -379,6 +382,7 @@ impl<'a> Solver<'a> {
             uncovered: Vec::new(),
             near_contact: Vec::new(),
             places: Vec::new(),
+            cluster_points: RefCell::new(ClusterPoints::new(clusters, settings.seed)),
             rays: 0,
         };
         s.uncovered = (0..s.h.len() as NodeId)
@@ -617,6 +621,7 @@ impl<'a> Solver<'a> {
             caster: self.visibility,
             offset: self.offset,
             open: &open,
+            cluster_points: &self.cluster_points,
         };
         f(&self.h, &shadow)
     }
@@ -1472,7 +1477,8 @@ fn solve_then<T>(
         + (s.slopes.capacity() * std::mem::size_of::<(u32, Vec3)>()) as u64
         + (s.gathered_slope.capacity() * std::mem::size_of::<[Vec3; 3]>()) as u64
         + (s.power.capacity() * std::mem::size_of::<[[f64; 3]; 6]>()) as u64
-        + (s.lobes.capacity() * std::mem::size_of::<Lobe>() * 2) as u64;
+        + (s.lobes.capacity() * std::mem::size_of::<Lobe>() * 2) as u64
+        + s.cluster_points.borrow().bytes();
     let report = HierarchyReport {
         nodes: s.h.len(),
         clusters: s.h.clusters.len(),
