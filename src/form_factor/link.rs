@@ -458,9 +458,6 @@ fn point_on(n: &Node, rng: &mut Rng) -> (DVec3, DVec3) {
 /// Points a cluster's shadow rays end on, a power of two (see [`ClusterPoints`]).
 pub const CLUSTER_POINTS: usize = 16;
 
-/// A cluster's points: position and normal.
-type PointSet = [(Vec3, Vec3); CLUSTER_POINTS];
-
 /// The points that shadow rays with a cluster end end on: [`CLUSTER_POINTS`] of them per
 /// cluster, stratified by area over its surfaces, drawn the first time the cluster is an
 /// end and kept. A cluster is an end of many estimates (about thirty each on `room-100k`),
@@ -490,8 +487,8 @@ impl ClusterPoints {
         }
     }
 
-    /// The points of cluster `id`, drawn on first use.
-    fn of(&mut self, h: &Hierarchy, id: NodeId) -> PointSet {
+    /// Where the points of cluster `id` start in `points`, drawn on first use.
+    fn drawn(&mut self, h: &Hierarchy, id: NodeId) -> usize {
         let slot = h.node(id).children as usize;
         if self.index[slot] == NO_SET {
             self.index[slot] = (self.points.len() / CLUSTER_POINTS) as u32;
@@ -507,10 +504,7 @@ impl ClusterPoints {
                 self.points.push((p.as_vec3(), n.as_vec3()));
             }
         }
-        let at = self.index[slot] as usize * CLUSTER_POINTS;
-        let mut set = [(Vec3::ZERO, Vec3::ZERO); CLUSTER_POINTS];
-        set.copy_from_slice(&self.points[at..at + CLUSTER_POINTS]);
-        set
+        self.index[slot] as usize * CLUSTER_POINTS
     }
 
     /// Bytes held.
@@ -668,13 +662,13 @@ fn cast(
     let faces = |(x, n): (DVec3, DVec3), (c, radius): (DVec3, f64)| n.dot(c - x) + radius > 0.0;
     // A cluster end's points, and the order an estimate takes them in: a random start and
     // an odd stride, coprime with their power-of-two count.
-    let mut points = shadow.cluster_points.borrow_mut();
-    let mut take = [r, s].map(|id| {
-        let set = (!h.node(id).is_patch()).then(|| points.of(h, id));
+    let mut kept = shadow.cluster_points.borrow_mut();
+    let at = [r, s].map(|id| (!h.node(id).is_patch()).then(|| kept.drawn(h, id)));
+    let mut take = at.map(|at| {
+        let set = at.map(|at| &kept.points[at..at + CLUSTER_POINTS]);
         let (start, stride) = (rng.next_u64() as usize, rng.next_u64() as usize | 1);
         (set, start, stride)
     });
-    drop(points);
     for q in 0..rays {
         if ends[0].get(q).is_some_and(|x| x.x.is_nan()) {
             continue;
@@ -823,10 +817,11 @@ mod tests {
         let (_, h, _) = faces_with_rays(vec![("small", small), ("large", large)]);
         assert!(!h.node(h.top).is_patch());
         let mut kept = ClusterPoints::new(h.clusters.len(), 9);
-        let set = kept.of(&h, h.top);
+        let at = kept.drawn(&h, h.top);
+        let set = kept.points[at..at + CLUSTER_POINTS].to_vec();
         let on_small = set.iter().filter(|(x, _)| x.z.abs() < 1e-6).count();
         assert_eq!(on_small, CLUSTER_POINTS / 4);
-        for (x, n) in set {
+        for &(x, n) in &set {
             let (z, inside) = if x.z.abs() < 1e-6 {
                 (Vec3::Z, x.x <= 1.0)
             } else {
@@ -835,7 +830,8 @@ mod tests {
             assert!(inside && (0.0..=1.0).contains(&x.y) && n == z, "{x} {n}");
         }
         // Drawn once: the same points again, and the memory they take counted.
-        assert_eq!(kept.of(&h, h.top), set);
+        assert_eq!(kept.drawn(&h, h.top), at);
+        assert_eq!(kept.points.len(), CLUSTER_POINTS);
         assert!(kept.bytes() >= (CLUSTER_POINTS * 24) as u64);
     }
 

@@ -103,9 +103,11 @@ pub fn stratified_points(corners: &[DVec3], count: usize, rng: &mut Rng, out: &m
     // division.
     let (mut i, mut j) = (start % k, start / k);
     let (si, sj) = (stride % k, stride / k);
+    // One division for all the points: two per point took a fifth of this function.
+    let cell = 1.0 / k as f64;
     for _ in 0..count {
-        let u = (i as f64 + rng.next_f64()) / k as f64;
-        let v = (j as f64 + rng.next_f64()) / k as f64;
+        let u = (i as f64 + rng.next_f64()) * cell;
+        let v = (j as f64 + rng.next_f64()) * cell;
         out.push(map_to_element(corners, u, v));
         i += si;
         j += sj;
