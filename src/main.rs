@@ -274,6 +274,16 @@ fn main() -> ExitCode {
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
         )
         .init();
+    // Ctrl-C: a write under way leaves its temporary file, which goes first.
+    if let Err(e) = ctrlc::set_handler(|| {
+        io::remove_unfinished();
+        eprintln!("\ninterrupted");
+        std::process::exit(130);
+    }) {
+        eprintln!(
+            "warning: no Ctrl-C handler ({e}): an interrupted write may leave a temporary file"
+        );
+    }
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

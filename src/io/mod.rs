@@ -1,7 +1,8 @@
 //! Input and output at the edges of the pipeline: OBJ+MTL, PLY and glTF 2.0 scenes and
 //! TOML scene files in; lit meshes (PLY, binary glTF) and PNG/EXR/PFM images out. Every
 //! output is written to a temporary file next to the target and renamed on success, so a
-//! failed run never leaves a partial file.
+//! failed run never leaves a partial file; an interrupted one removes its temporary files
+//! with [`remove_unfinished`].
 //!
 //! Every reader also takes its input from memory (`obj::parse_bytes`, `ply::parse_bytes`,
 //! `gltf::parse_bytes`, `scene_file::parse_str`, and [`load_bytes`] by extension), with the
@@ -18,6 +19,7 @@ pub mod scene_file;
 use crate::reconstruct::LitMesh;
 use crate::scene::{Scene, SceneBuilder, SceneError};
 use std::path::{Path, PathBuf};
+use std::sync::{Mutex, MutexGuard};
 
 /// Errors reading input files, with the file and (where known) the line.
 #[derive(Debug, thiserror::Error)]
@@ -417,6 +419,27 @@ pub fn check_output(
     Ok(())
 }
 
+/// Temporary files of writes under way.
+static UNFINISHED: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn unfinished() -> MutexGuard<'static, Vec<PathBuf>> {
+    // A writer that panicked left the list whole: each change to it is one push or remove.
+    UNFINISHED.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Removes the temporary files of the writes under way and returns how many there were: what
+/// a process about to be interrupted calls (the binary's Ctrl-C handler), so that it leaves
+/// no partial file behind. A write whose file is removed fails at its rename.
+pub fn remove_unfinished() -> usize {
+    let mut list = unfinished();
+    for tmp in list.iter() {
+        let _ = std::fs::remove_file(tmp);
+    }
+    let count = list.len();
+    list.clear();
+    count
+}
+
 /// Writes a file atomically: `write` fills a temporary file in the target's directory,
 /// which is renamed onto `path` only if it succeeds.
 pub fn write_atomically(
@@ -436,6 +459,7 @@ pub fn write_atomically(
         file_name.to_string_lossy(),
         std::process::id()
     ));
+    unfinished().push(tmp.clone());
     let result = (|| {
         let mut out = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
         write(&mut out)?;
@@ -447,5 +471,6 @@ pub fn write_atomically(
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
+    unfinished().retain(|t| *t != tmp);
     result
 }
