@@ -540,8 +540,9 @@ const DISPLAY_BYTES: u64 = 256;
 /// `link_tolerance`, with a display mesh of `display` elements: a fixed part (the ray
 /// caster's and the program's own) and nodes, links and per-node values for each input
 /// polygon, both growing as the tolerance tightens (as `(3e-3 / t)^0.7` below 3e-3), and
-/// the display mesh. Measured on the generated rooms at 3e-3: 2.9 KiB per polygon at 930k
-/// polygons, 4.2 KiB at 93k.
+/// the display mesh. The rooms' peaks at 3e-3 are 1.9 KiB per polygon at 930k polygons and
+/// 2.7 KiB at 93k (1.76 GiB and 254 MiB, against 3.05 GiB and 370 MiB estimated): other
+/// scenes split their polygons more or less, so the margin is kept.
 pub fn estimate_hierarchical_bytes(scene: &Scene, display: usize, link_tolerance: f64) -> u64 {
     let links = ((64 << 20) + 3200 * scene.polygons.len() as u64) as f64;
     (links * links_growth(link_tolerance)) as u64 + DISPLAY_BYTES * display as u64
