@@ -428,18 +428,25 @@ pub fn parts_correction(h: &Hierarchy, r: NodeId, s: NodeId) -> f64 {
     ratio().unwrap_or(1.0)
 }
 
-/// A random point on a node's surfaces (area-uniform) and the normal there.
-pub fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) {
+/// A random point on a node's surfaces (area-uniform) and the normal there: what the
+/// hierarchy's tests check its bounds against (shadow rays take [`ClusterPoints`]).
+#[cfg(test)]
+pub(crate) fn sample_point(h: &Hierarchy, id: NodeId, rng: &mut Rng) -> (DVec3, DVec3) {
     let n = h.node(id);
     if n.is_patch() {
         return point_on(n, rng);
     }
-    let roots = &h.clusters[n.children as usize].roots;
-    let (lo, hi) = (
+    let roots = h.clusters[n.children as usize].roots.clone();
+    let (lo, hi) = running_area(h, &roots);
+    point_at_area(h, roots, lo + rng.next_f64() * (hi - lo), rng)
+}
+
+/// The running area before and after `roots` ([`Hierarchy::area_prefix`]).
+fn running_area(h: &Hierarchy, roots: &Range<u32>) -> (f64, f64) {
+    (
         h.area_prefix[roots.start as usize],
         h.area_prefix[roots.end as usize],
-    );
-    point_at_area(h, roots.clone(), lo + rng.next_f64() * (hi - lo), rng)
+    )
 }
 
 /// A random point (area-uniform) on the root among `roots` whose share of the running
@@ -494,10 +501,7 @@ impl ClusterPoints {
             self.index[slot] = (self.points.len() / CLUSTER_POINTS) as u32;
             let mut rng = Rng::for_pair(self.seed ^ 0x636c_7573, id as u64, 0);
             let roots = h.clusters[slot].roots.clone();
-            let (lo, hi) = (
-                h.area_prefix[roots.start as usize],
-                h.area_prefix[roots.end as usize],
-            );
+            let (lo, hi) = running_area(h, &roots);
             for k in 0..CLUSTER_POINTS {
                 let t = lo + (k as f64 + rng.next_f64()) / CLUSTER_POINTS as f64 * (hi - lo);
                 let (p, n) = point_at_area(h, roots.clone(), t, &mut rng);
