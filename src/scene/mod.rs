@@ -23,6 +23,7 @@
 
 mod builtin;
 mod clean;
+pub mod furnace;
 pub mod generate;
 mod surfaces;
 pub(crate) mod triangulate;

@@ -1212,7 +1212,11 @@ impl<'a> Solver<'a> {
     /// Sweeps until the relative change falls below `tolerance`. Once the change has shrunk
     /// by the same ratio `q` twice running, the error is one mode decaying as `q^k`, and the
     /// next sweep jumps to its limit (Aitken's extrapolation): each leaf moves `q / (1 - q)`
-    /// times its change further. Such a sweep does not count toward convergence.
+    /// times its change further. Such a sweep does not count toward convergence. Where
+    /// several modes decay at once the jump excites the others; a jump after which the sweep
+    /// changes the leaves more than the sweep before it did has not paid, and the solver
+    /// stops jumping (else, in a furnace of crossing boxes, each jump grew the change by
+    /// half again and the sweeps diverged).
     fn solve(
         &mut self,
         links: &[Link],
@@ -1221,10 +1225,12 @@ impl<'a> Solver<'a> {
         history: &mut Vec<f64>,
     ) -> Result<usize, SolveError> {
         let first = history.len();
-        for k in 1..=max_iterations {
+        let mut jumps = true;
+        while history.len() - first < max_iterations {
             let recent = &history[first..];
+            let before = recent.last().copied().unwrap_or(f64::INFINITY);
             let extrapolate = match recent {
-                [.., a, b, c] if *a > 0.0 && *b > 0.0 => {
+                [.., a, b, c] if jumps && *a > 0.0 && *b > 0.0 => {
                     let (q1, q2) = (b / a, c / b);
                     if (q1 - q2).abs() < STEADY * q2 && q2 < 0.95 {
                         q2 / (1.0 - q2)
@@ -1236,8 +1242,16 @@ impl<'a> Solver<'a> {
             };
             let r = self.sweep(links, extrapolate);
             history.push(r);
-            if r < tolerance && extrapolate == 0.0 {
-                return Ok(k);
+            let r = if extrapolate > 0.0 {
+                let after = self.sweep(links, 0.0);
+                history.push(after);
+                jumps = after < before;
+                after
+            } else {
+                r
+            };
+            if r < tolerance {
+                return Ok(history.len() - first);
             }
         }
         Err(SolveError::NotConverged {

@@ -1,0 +1,66 @@
+//! Random furnaces (`scene::furnace`): rooms of boxes that float, stand on the floor or cross
+//! one another, where every surface emits and reflects alike, so that the exact radiosity
+//! is `E / (1 - rho)` at every visible point. Each solver must converge on every scene and
+//! come within a measured bound of the exact value: the bounds are 1.6 to 2 times the
+//! means measured on these seeds (BENCHMARKS.md, "Random furnaces", has twelve).
+
+mod common;
+
+use common::run;
+use radiosity::mesh::Resolution;
+use radiosity::pipeline::Settings;
+use radiosity::scene::furnace::{furnace, FurnaceErrors, Layout};
+use radiosity::solve::Method;
+
+const SEEDS: u64 = 4;
+
+/// The mean, over [`SEEDS`] furnaces of `layout`, of the RMS errors of all visible vertices
+/// and of those clear of contacts.
+fn mean_errors(layout: Layout, settings: &Settings) -> (f64, f64) {
+    let errors: Vec<FurnaceErrors> = (0..SEEDS)
+        .map(|seed| {
+            let f = furnace(seed, layout);
+            let e = f.errors(&run(&f.scene, settings).lit);
+            assert!(
+                e.all.vertices > 0 && e.all.rms.is_finite(),
+                "{layout:?} {seed}"
+            );
+            e
+        })
+        .collect();
+    let mean =
+        |pick: fn(&FurnaceErrors) -> f64| errors.iter().map(pick).sum::<f64>() / SEEDS as f64;
+    (mean(|e| e.all.rms), mean(|e| e.clear.rms))
+}
+
+#[test]
+fn hierarchical_radiosity_is_e_over_one_minus_rho_among_random_boxes() {
+    // Measured means (all, clear), default preset: floating 0.67 %, 0.61 %; standing
+    // 1.12 %, 0.58 %; crossing 4.09 %, 2.67 %. The first crossing furnace made the sweeps
+    // diverge while the solver extrapolated whether or not it paid.
+    for (layout, all, clear) in [
+        (Layout::Floating, 0.012, 0.012),
+        (Layout::Standing, 0.02, 0.01),
+        (Layout::Crossing, 0.07, 0.045),
+    ] {
+        let (a, c) = mean_errors(layout, &Settings::default());
+        assert!(a < all && c < clear, "{layout:?}: {a} (all), {c} (clear)");
+    }
+}
+
+#[test]
+fn dense_radiosity_is_e_over_one_minus_rho_among_random_boxes() {
+    let mut settings = Settings::default();
+    settings.solver.method = Method::GaussSeidel;
+    settings.resolution = Resolution::ElementCount(600);
+    // Measured means (all, clear): floating 0.10 %, 0.10 %; standing 0.28 %, 0.08 %;
+    // crossing 1.77 %, 1.05 %.
+    for (layout, all, clear) in [
+        (Layout::Floating, 0.002, 0.002),
+        (Layout::Standing, 0.005, 0.002),
+        (Layout::Crossing, 0.03, 0.02),
+    ] {
+        let (a, c) = mean_errors(layout, &settings);
+        assert!(a < all && c < clear, "{layout:?}: {a} (all), {c} (clear)");
+    }
+}
