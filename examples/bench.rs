@@ -13,6 +13,8 @@
 //!
 //! Each configuration also renders a 512x512 PNG so the end-to-end time includes the image.
 
+mod common;
+
 use radiosity::evaluate::{self, Matching};
 use radiosity::pipeline::{self, Quality, Settings};
 use radiosity::progress::Progress;
@@ -22,12 +24,7 @@ use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let value = |flag: &str| {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let value = |flag: &str| common::value(&args, flag);
     let probes_path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/tests/data/cornell_box/probes.json"

@@ -11,6 +11,8 @@
 //! of those clear of contacts, the median and worst of the largest error, and the time.
 //! `--obj DIR` also writes each scene as `DIR/LAYOUT-SEED.obj` (and `.mtl`).
 
+mod common;
+
 use radiosity::pipeline::{self, Overrides};
 use radiosity::progress::Progress;
 use radiosity::scene::furnace::{furnace, Layout};
@@ -18,12 +20,7 @@ use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let value = |flag: &str| {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let value = |flag: &str| common::value(&args, flag);
     let seeds: u64 = value("--seeds").map_or(Ok(12), |s| s.parse())?;
     let overrides = Overrides {
         quality: value("--quality")
