@@ -4,7 +4,8 @@
 //! ```text
 //! RAYON_NUM_THREADS=1 cargo run --release --example furnace -- [--seeds 12]
 //!     [--quality default] [--solver hierarchical|gauss-seidel|...] [--elements N]
-//!     [--shadow-rays N] [--link-tolerance T] [--per-seed] [--obj DIR]
+//!     [--shadow-rays N] [--link-rays N] [--display-rays N] [--link-tolerance T]
+//!     [--per-seed] [--obj DIR]
 //! ```
 //!
 //! Prints, per layout, the mean over the seeds of the RMS error of all visible vertices and
@@ -36,7 +37,14 @@ fn main() -> anyhow::Result<()> {
         link_tolerance: value("--link-tolerance").map(|t| t.parse()).transpose()?,
         ..Default::default()
     };
-    let settings = overrides.settings();
+    let mut settings = overrides.settings();
+    // The hierarchy's links and the display's gather apart, to tell their errors apart.
+    if let Some(n) = value("--link-rays") {
+        settings.hierarchy.shadow_rays = n.parse()?;
+    }
+    if let Some(n) = value("--display-rays") {
+        settings.reconstruct.shadow_rays = n.parse()?;
+    }
     let per_seed = args.iter().any(|a| a == "--per-seed");
     println!("| layout | seeds | RMS, all | RMS, clear | largest, median | largest, worst | time per scene |");
     println!("| --- | --- | --- | --- | --- | --- | --- |");

@@ -15,14 +15,16 @@
 //! irradiance the source would bring unoccluded (`ceil(n s / 0.01)` of them, from 1 to
 //! `2n`, `n` the link's; none below `s = 0.001`, where the link's visibility serves), and
 //! every patch source with `s > 0.1` casts `10n`, whatever its link found, unless nothing
-//! meets the shaft between `x` and it. The four links to a split source's
-//! children are taken as one link to the source where it is far (beyond three radii),
-//! seen with the radiosity of the parts they see. A patch source split below the level it is
-//! taken at adds how its radiosity varies about its mean `B_S`, to first order: far from
-//! `x`, `grad_y K(x, c_S) . M_S` with `M_S` the first moment of its radiosity about its
-//! centre `c_S`; nearer (within three radii), the same expanded about its children's
-//! centres, `sum_k A_k K(x, c_k) (B_k - B_S) + grad_y K(x, c_k) . M_k`; nearer still
-//! (within 1.5 radii), it is taken from its children.
+//! meets the shaft between `x` and it. Where a solid stands on part of `x`'s leaf, every
+//! source above `s = 0.001` casts rays again, whatever its link found: the link's rays
+//! started on the leaf's open part, which may lie on the solid's other side. The four
+//! links to a split source's children are taken as one link to the source where it is far
+//! (beyond three radii), seen with the radiosity of the parts they see. A patch source
+//! split below the level it is taken at adds how its radiosity varies about its mean `B_S`,
+//! to first order: far from `x`, `grad_y K(x, c_S) . M_S` with `M_S` the first moment of
+//! its radiosity about its centre `c_S`; nearer (within three radii), the same expanded
+//! about its children's centres, `sum_k A_k K(x, c_k) (B_k - B_S) + grad_y K(x, c_k) . M_k`;
+//! nearer still (within 1.5 radii), it is taken from its children.
 //!
 //! The points are the corners of the display cells: the leaves, except that four leaves
 //! whose radiosities `B_k` all lie within [`ALIKE`] of their parent's, `|B_k - B_P| <= 0.05
@@ -66,6 +68,12 @@ const SOME: f64 = 0.01;
 /// (`room-10k`, three seeds, against a tight solution: 3.393 % to 3.396 % mean error;
 /// Cornell box, six seeds: 0.949 % either way). At 2.5e-3 the error grew by 0.7 %.
 const LITTLE: f64 = 1e-3;
+
+/// A point whose leaf has less than this share open (a solid stands on part of it) casts
+/// rays again for every source above [`LITTLE`], whatever its link found: the link's rays
+/// started on the open part, which may lie on the solid's other side. Random furnaces with
+/// boxes standing on the floor: the largest error fell from 52 to 39 %.
+const PARTLY_COVERED: f32 = 0.999;
 
 /// Shadow rays, in multiples of the usual, from a point to a source that brings it much
 /// light and whose shaft holds something: the point is then most likely in its penumbra,
@@ -153,6 +161,7 @@ pub fn radiosity_at(
     let Some(leaf) = h.locate(point.polygon, point.x.as_vec3()) else {
         return PointRadiosity::default();
     };
+    let open = solution.open_share(leaf);
     let material = h.node(leaf).material;
     let (rho, e) = (solution.reflectance(material), solution.exitance(material));
     let b = solution.radiosity[leaf as usize];
@@ -165,6 +174,7 @@ pub fn radiosity_at(
         point,
         visibility,
         shadow_rays,
+        partly_covered: open > 0.0 && open < PARTLY_COVERED,
         reference,
         offset,
         rng,
@@ -243,6 +253,9 @@ struct Gather<'a> {
     point: &'a Point,
     visibility: &'a Visibility,
     shadow_rays: usize,
+    /// Whether a solid stands on part of the point's leaf, so that its links' visibilities
+    /// may not hold at the point (see [`PARTLY_COVERED`]).
+    partly_covered: bool,
     /// The irradiance the solver found at the point's leaf, W/m^2.
     reference: f64,
     offset: f64,
@@ -376,7 +389,9 @@ impl Gather<'_> {
         {
             // Most sources that bring much are in full view: their rays would all arrive.
             1.0
-        } else if (share > MUCH || (v > 0.0 && v < 1.0 && share >= LITTLE)) && self.shadow_rays > 0
+        } else if (share > MUCH
+            || ((self.partly_covered || (v > 0.0 && v < 1.0)) && share >= LITTLE))
+            && self.shadow_rays > 0
         {
             let rays = if share > MUCH {
                 PENUMBRA_RAYS * self.shadow_rays

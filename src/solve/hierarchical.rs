@@ -1559,6 +1559,12 @@ impl HierarchicalSolution {
         self.visible[id as usize] == 0.0
     }
 
+    /// The share of patch `id` that sees the scene: 0 under a solid standing on its
+    /// surface, below 1 where such a solid's footprint covers part of it.
+    pub fn open_share(&self, id: NodeId) -> f32 {
+        self.visible[id as usize] / self.hierarchy.node(id).area.max(f32::MIN_POSITIVE)
+    }
+
     /// Irradiance a patch root receives through the clusters above it, W/m^2.
     pub fn from_clusters(&self, root: NodeId) -> [f64; 3] {
         self.from_clusters[root as usize]
