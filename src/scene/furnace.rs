@@ -133,7 +133,8 @@ const MAX_BOXES: usize = 5;
 pub fn furnace(seed: u64, layout: Layout) -> Furnace {
     let mut rng = Rng::for_pair(seed, 0x5EED, layout as u64);
     let mut uniform = |lo: f64, hi: f64| lo + (hi - lo) * rng.next_f64();
-    let rho = uniform(0.2, 0.8);
+    // As the scene stores it, so that the exact value is the scene's own.
+    let rho = uniform(0.2, 0.8) as f32 as f64;
     let size = DVec3::new(uniform(1.0, 4.0), uniform(1.0, 4.0), uniform(1.0, 4.0));
     let count = 1 + (uniform(0.0, MAX_BOXES as f64) as usize).min(MAX_BOXES - 1);
     let gap = 0.01 * size.min_element();
