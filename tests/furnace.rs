@@ -14,9 +14,9 @@ use radiosity::solve::Method;
 
 const SEEDS: u64 = 4;
 
-/// The mean, over [`SEEDS`] furnaces of `layout`, of the RMS errors of all visible vertices
-/// and of those clear of contacts.
-fn mean_errors(layout: Layout, settings: &Settings) -> (f64, f64) {
+/// The means, over [`SEEDS`] furnaces of `layout`, of the RMS errors of all visible
+/// vertices and of those clear of contacts, and of the largest error's size.
+fn mean_errors(layout: Layout, settings: &Settings) -> (f64, f64, f64) {
     let errors: Vec<FurnaceErrors> = (0..SEEDS)
         .map(|seed| {
             let f = furnace(seed, layout);
@@ -30,7 +30,11 @@ fn mean_errors(layout: Layout, settings: &Settings) -> (f64, f64) {
         .collect();
     let mean =
         |pick: fn(&FurnaceErrors) -> f64| errors.iter().map(pick).sum::<f64>() / SEEDS as f64;
-    (mean(|e| e.all.rms), mean(|e| e.clear.rms))
+    (
+        mean(|e| e.all.rms),
+        mean(|e| e.clear.rms),
+        mean(|e| e.all.max.abs()),
+    )
 }
 
 #[test]
@@ -43,8 +47,17 @@ fn hierarchical_radiosity_is_e_over_one_minus_rho_among_random_boxes() {
         (Layout::Standing, 0.02, 0.01),
         (Layout::Crossing, 0.07, 0.045),
     ] {
-        let (a, c) = mean_errors(layout, &Settings::default());
+        let (a, c, largest) = mean_errors(layout, &Settings::default());
         assert!(a < all && c < clear, "{layout:?}: {a} (all), {c} (clear)");
+        // Floor vertices in front of a standing box, in a leaf the box covers but for a
+        // strip, read 18 % off at worst on average (26 % while they took their links'
+        // visibility, found from the open part behind the box).
+        if layout == Layout::Standing {
+            assert!(
+                largest < 0.22,
+                "standing boxes: largest error {largest} on average"
+            );
+        }
     }
 }
 
@@ -60,7 +73,7 @@ fn dense_radiosity_is_e_over_one_minus_rho_among_random_boxes() {
         (Layout::Standing, 0.005, 0.002),
         (Layout::Crossing, 0.03, 0.02),
     ] {
-        let (a, c) = mean_errors(layout, &settings);
+        let (a, c, _) = mean_errors(layout, &settings);
         assert!(a < all && c < clear, "{layout:?}: {a} (all), {c} (clear)");
     }
 }
