@@ -39,8 +39,8 @@ fn mean_errors(layout: Layout, settings: &Settings) -> (f64, f64, f64) {
 
 #[test]
 fn hierarchical_radiosity_is_e_over_one_minus_rho_among_random_boxes() {
-    // Measured means (all, clear), default preset: floating 0.67 %, 0.61 %; standing
-    // 1.00 %, 0.58 %; crossing 4.08 %, 2.67 %. The first crossing furnace made the sweeps
+    // Measured means (all, clear), default preset: floating 0.64 %, 0.59 %; standing
+    // 0.96 %, 0.54 %; crossing 4.11 %, 2.67 %. The first crossing furnace made the sweeps
     // diverge while the solver extrapolated whether or not it paid.
     for (layout, all, clear) in [
         (Layout::Floating, 0.012, 0.012),

@@ -17,13 +17,16 @@
 //! every patch source with `s > 0.1` casts `10n`, whatever its link found, unless nothing
 //! meets the shaft between `x` and it. Where a solid stands on part of `x`'s leaf, every
 //! source above `s = 0.001` casts rays again, whatever its link found: the link's rays
-//! started on the leaf's open part, which may lie on the solid's other side. The four
-//! links to a split source's children are taken as one link to the source where it is far
-//! (beyond three radii), seen with the radiosity of the parts they see. A patch source
-//! split below the level it is taken at adds how its radiosity varies about its mean `B_S`,
-//! to first order: far from `x`, `grad_y K(x, c_S) . M_S` with `M_S` the first moment of
-//! its radiosity about its centre `c_S`; nearer (within three radii), the same expanded
-//! about its children's centres, `sum_k A_k K(x, c_k) (B_k - B_S) + grad_y K(x, c_k) . M_k`;
+//! started on the leaf's open part, which may lie on the solid's other side. So does a
+//! point whose sources' kernels, with their links' visibilities, sum above 1.05 (more than
+//! the hemisphere): some of its links were found in view from their receivers but are
+//! hidden from it, and it gathers again so. The four links to a split source's children are
+//! taken as one link to the source where it is far (beyond three radii), seen with the
+//! radiosity of the parts they see. A patch source split below the level it is taken at
+//! adds how its radiosity varies about its mean `B_S`, to first order: far from `x`,
+//! `grad_y K(x, c_S) . M_S` with `M_S` the first moment of its radiosity about its centre
+//! `c_S`; nearer (within three radii), the same expanded about its children's centres,
+//! `sum_k A_k K(x, c_k) (B_k - B_S) + grad_y K(x, c_k) . M_k`;
 //! nearer still (within 1.5 radii), it is taken from its children.
 //!
 //! The points are the corners of the display cells: the leaves, except that four leaves
@@ -74,6 +77,13 @@ const LITTLE: f64 = 1e-3;
 /// started on the open part, which may lie on the solid's other side. Random furnaces with
 /// boxes standing on the floor: the largest error fell from 52 to 39 %.
 const PARTLY_COVERED: f32 = 0.999;
+
+/// The patch sources' kernels, with the links' visibilities, cannot sum beyond the
+/// hemisphere (one); a point where they sum above this takes in light from sources its
+/// links found in view from their receivers but which are hidden from it (a ceiling a few
+/// centimetres above a box counts the floor beyond the box), and gathers again casting its
+/// own rays to every source above [`LITTLE`].
+const OVERSEEN: f64 = 1.05;
 
 /// Shadow rays, in multiples of the usual, from a point to a source that brings it much
 /// light and whose shaft holds something: the point is then most likely in its penumbra,
@@ -174,7 +184,7 @@ pub fn radiosity_at(
         point,
         visibility,
         shadow_rays,
-        partly_covered: open > 0.0 && open < PARTLY_COVERED,
+        own_rays: open > 0.0 && open < PARTLY_COVERED,
         reference,
         offset,
         rng,
@@ -182,18 +192,15 @@ pub fn radiosity_at(
         out: PointRadiosity::default(),
         irradiance: [0.0; 3],
     };
-    let (mut id, mut root) = (leaf, leaf);
-    while id != NO_NODE && h.node(id).is_patch() {
-        let links = solution.links_of(id);
-        let mut k = 0;
-        while k < links.len() {
-            k += gather.siblings(&links[k..]).unwrap_or_else(|| {
-                gather.link(&links[k]);
-                1
-            });
-        }
-        root = id;
-        id = h.node(id).parent;
+    let root = gather.links_from(leaf);
+    if gather.out.seen > OVERSEEN && !gather.own_rays && shadow_rays > 0 {
+        let rays = gather.out.rays;
+        (gather.own_rays, gather.irradiance) = (true, [0.0; 3]);
+        gather.out = PointRadiosity {
+            rays,
+            ..Default::default()
+        };
+        gather.links_from(leaf);
     }
     let (mut from, h) = (solution.from_clusters(root), gather.irradiance);
     let near = near_clusters(solution, point, root);
@@ -253,9 +260,9 @@ struct Gather<'a> {
     point: &'a Point,
     visibility: &'a Visibility,
     shadow_rays: usize,
-    /// Whether a solid stands on part of the point's leaf, so that its links' visibilities
-    /// may not hold at the point (see [`PARTLY_COVERED`]).
-    partly_covered: bool,
+    /// Whether the point casts its own rays to every source above [`LITTLE`], its links'
+    /// visibilities not holding at it (see [`PARTLY_COVERED`] and [`OVERSEEN`]).
+    own_rays: bool,
     /// The irradiance the solver found at the point's leaf, W/m^2.
     reference: f64,
     offset: f64,
@@ -266,6 +273,26 @@ struct Gather<'a> {
 }
 
 impl Gather<'_> {
+    /// Adds the irradiance of the links of `leaf` and of the patches above it; returns the
+    /// topmost of them, the leaf's patch root.
+    fn links_from(&mut self, leaf: NodeId) -> NodeId {
+        let h = &self.solution.hierarchy;
+        let (mut id, mut root) = (leaf, leaf);
+        while id != NO_NODE && h.node(id).is_patch() {
+            let links = self.solution.links_of(id);
+            let mut k = 0;
+            while k < links.len() {
+                k += self.siblings(&links[k..]).unwrap_or_else(|| {
+                    self.link(&links[k]);
+                    1
+                });
+            }
+            root = id;
+            id = h.node(id).parent;
+        }
+        root
+    }
+
     /// Adds one link's irradiance at the point.
     fn link(&mut self, l: &Link) {
         let (solution, point) = (self.solution, self.point);
@@ -389,8 +416,7 @@ impl Gather<'_> {
         {
             // Most sources that bring much are in full view: their rays would all arrive.
             1.0
-        } else if (share > MUCH
-            || ((self.partly_covered || (v > 0.0 && v < 1.0)) && share >= LITTLE))
+        } else if (share > MUCH || ((self.own_rays || (v > 0.0 && v < 1.0)) && share >= LITTLE))
             && self.shadow_rays > 0
         {
             let rays = if share > MUCH {
