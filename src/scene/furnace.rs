@@ -96,17 +96,22 @@ pub struct ErrorStats {
 }
 
 impl ErrorStats {
-    fn add(&mut self, error: f64, at: Vec3) {
-        self.vertices += 1;
-        self.rms += error * error;
-        if error.abs() > self.max.abs() {
-            (self.max, self.worst) = (error, at);
+    /// The statistics of `(error, where)` pairs.
+    fn of(errors: &[(f64, Vec3)]) -> Self {
+        let squares: f64 = errors.iter().map(|(e, _)| e * e).sum();
+        let (max, worst) = errors.iter().copied().fold((0.0f64, Vec3::ZERO), |m, e| {
+            if e.0.abs() > m.0.abs() {
+                e
+            } else {
+                m
+            }
+        });
+        ErrorStats {
+            vertices: errors.len(),
+            rms: (squares / errors.len().max(1) as f64).sqrt(),
+            max,
+            worst,
         }
-    }
-
-    fn finish(mut self) -> Self {
-        self.rms = (self.rms / self.vertices.max(1) as f64).sqrt();
-        self
     }
 }
 
@@ -273,7 +278,7 @@ impl Furnace {
     /// Relative errors of the lit mesh's vertices against [`Furnace::exact`].
     pub fn errors(&self, lit: &LitMesh) -> FurnaceErrors {
         let clear_beyond = CLEARANCE * self.size.min_element();
-        let (mut all, mut clear) = (ErrorStats::default(), ErrorStats::default());
+        let (mut all, mut clear) = (Vec::new(), Vec::new());
         for ((p, n), b) in lit.positions.iter().zip(&lit.normals).zip(&lit.radiosity) {
             let (pd, nd) = (p.as_dvec3(), n.as_dvec3());
             if !self.sees_room(pd, nd) {
@@ -283,14 +288,14 @@ impl Furnace {
                 .iter()
                 .map(|&c| (c as f64 - self.exact) / self.exact)
                 .fold(0.0, |m: f64, e| if e.abs() > m.abs() { e } else { m });
-            all.add(error, *p);
+            all.push((error, *p));
             if self.clearance(pd, nd) > clear_beyond {
-                clear.add(error, *p);
+                clear.push((error, *p));
             }
         }
         FurnaceErrors {
-            all: all.finish(),
-            clear: clear.finish(),
+            all: ErrorStats::of(&all),
+            clear: ErrorStats::of(&clear),
         }
     }
 
