@@ -97,9 +97,12 @@ fn a_closed_cube_of_reflectance_one_is_refused_and_an_open_one_lets_all_its_ligh
             el.area as f64 * b[0] * point_to_polygon(x, n, &floor, glam::DVec3::Z)
         })
         .sum();
-    // Measured: 0.22 % short of the emitted power.
+    // Measured: 1.1 % short of the emitted power (0.22 % while the cluster links' factors
+    // came from the points model between their centres, which errs the other way here).
+    // The leaves' radiosity comes from the push, which hands a receiver's children its
+    // average; the centroids' factors differ from it by as much.
     assert!(
-        (through / e.emitted[0] - 1.0).abs() < 1e-2,
+        (through / e.emitted[0] - 1.0).abs() < 1.5e-2,
         "{through} vs {e:?}"
     );
 }

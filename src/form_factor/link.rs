@@ -20,8 +20,9 @@
 //! [`crate::mesh::hierarchy`]. The transfer is bounded with the
 //! distance between the nodes' bounding spheres and directions widened by their angular
 //! size, so a cluster link is only accepted where the whole power it could carry is small.
-//! The points' model is then corrected by the same model over the larger end's parts
-//! ([`parts_correction`]): a cluster's centre lies off its surfaces.
+//! The points' model is the gather's; what a link carries at unit radiosity is found by
+//! quadrature over the ends' points ([`unit_power`]), and its factor scaled to match: a
+//! cluster's centre lies off its surfaces, and a concave cluster is not a disk.
 
 use super::kernel;
 use super::sample::{self, Rng};
@@ -49,17 +50,23 @@ pub struct Link {
     /// Fraction of shadow rays that arrived, or [`UNKNOWN`].
     pub visibility: f32,
     /// Patches: receiver area times the kernel's spread over the receiver, m^2. Links with
-    /// a cluster end: the correction from the clusters' parts that `factor` carries
-    /// ([`Link::correction`]).
+    /// a cluster end: the ratio of `factor` to the points model ([`Link::correction`]), or
+    /// [`NO_MODEL`].
     pub spread: f32,
 }
 
+/// The correction of a cluster link whose points model between the ends' centres is zero
+/// (the receiver's or the source's patch faces away from the other's centre) while some of
+/// the ends' points face each other.
+pub const NO_MODEL: f32 = -1.0;
+
 impl Link {
-    /// Links with a cluster end: the ratio of `factor` to the points' model between the
-    /// ends' centres ([`parts_correction`]), by which the display scales the model at its
-    /// points.
-    pub fn correction(&self) -> f64 {
-        self.spread as f64
+    /// Links with a cluster end: the ratio of `factor` to the points model between the
+    /// ends' centres ([`cluster_factor`]), by which the display scales the model at its
+    /// points; `None` where that model is zero, so that the link's factor holds for the
+    /// whole receiver.
+    pub fn correction(&self) -> Option<f64> {
+        (self.spread != NO_MODEL).then_some(self.spread as f64)
     }
 
     /// The coupling with visibility (0 while visibility is unknown).
@@ -350,82 +357,104 @@ fn points_factor(h: &Hierarchy, u: Vec3, distance: f64, normal: Option<Vec3>, s:
     f
 }
 
-/// Levels below a cluster end that [`parts_correction`] takes its parts from (each
-/// cluster has two children, so at most four parts).
-const REFINED_LEVELS: u32 = 2;
-
-/// The power a link involving a cluster would carry at unit radiosity in the points' model,
-/// `a_R a_S / (pi d^2 + a_S)` with `a` each end's area seen along the line between the
-/// centres ([`projected_area`]): [`cluster_factor`] times the ends' areas. `None` where the
-/// ends' bounding spheres overlap.
-fn unit_transfer(h: &Hierarchy, r: NodeId, s: NodeId) -> Option<f64> {
-    let (rn, sn) = (h.node(r), h.node(s));
-    let u = sn.centre - rn.centre;
-    let d = u.length();
-    if d <= rn.radius + sn.radius {
-        return None;
+/// The power a link carries at unit radiosity over its source, `T = int_R int_S K(x, y) dy
+/// dx` with `K = cos cos / (pi r^2)` (m^2), by quadrature. The receiver is taken at the
+/// rule of [`PatchEstimate::factor`] (centroid and corners) over each of its patches, where
+/// it is a patch or a cluster of at most eight patch roots, and at its kept points
+/// ([`ClusterPoints`]) where it holds more; the source by the closed-form kernel toward each
+/// of its patches where it is a patch or a cluster of few roots, and by its kept points
+/// where it holds more. The gather's points model between the ends' centres is off by tens
+/// of per cent where a cluster is concave or near (a bowl of a sphere's inside seen from
+/// across it, 40 % low), always the same way for a given shape; the kept points are within
+/// about 1.5 % per link and unbiased, and the kernels over few roots exact, and a cluster
+/// link's factor is scaled so that it carries `T` (see [`crate::solve::hierarchical`]).
+pub fn unit_power(h: &Hierarchy, r: NodeId, s: NodeId, kept: &RefCell<ClusterPoints>) -> f64 {
+    let mut from = Vec::with_capacity(CLUSTER_POINTS);
+    {
+        let mut kept = kept.borrow_mut();
+        match few_roots(h, r) {
+            Some(roots) => {
+                for root in roots {
+                    let (p, len) = receiver_points(h, root);
+                    let (normal, a) = (h.node(root).normal.as_dvec3(), h.node(root).area as f64);
+                    let corner = 0.5 * a / (len - 1) as f64;
+                    from.extend(
+                        (0..len).map(|k| (p[k], normal, if k == 0 { 0.5 * a } else { corner })),
+                    );
+                }
+            }
+            None => {
+                let at = kept.drawn(h, r);
+                let share = area(h, r) / CLUSTER_POINTS as f64;
+                let set = &kept.points[at..at + CLUSTER_POINTS];
+                from.extend(
+                    set.iter()
+                        .map(|&(p, n)| (p.as_dvec3(), n.as_dvec3(), share)),
+                );
+            }
+        }
     }
-    let w = u / d;
-    let a_r = projected_area(h, r, w, &axis_weights(w)) as f64;
-    let a_s = projected_area(h, s, -w, &axis_weights(-w)) as f64;
-    Some(a_r * a_s / (PI * (d as f64).powi(2) + a_s))
-}
-
-/// A node's parts [`REFINED_LEVELS`] down: a cluster's descendants, a patch itself.
-fn parts(h: &Hierarchy, id: NodeId) -> ([NodeId; 4], usize) {
-    let (mut out, mut len) = ([id; 4], 1);
-    for _ in 0..REFINED_LEVELS {
-        let mut next = ([id; 4], 0);
-        for &p in &out[..len] {
-            if h.node(p).is_patch() {
-                next.0[next.1] = p;
-                next.1 += 1;
-            } else {
-                for c in h.children(p) {
-                    next.0[next.1] = c;
-                    next.1 += 1;
+    let mut total = 0.0;
+    match few_roots(h, s) {
+        Some(roots) => {
+            for root in roots {
+                let n = h.node(root);
+                let (corners, len) = n.corners_f64();
+                let (normal, sphere) =
+                    (n.normal.as_dvec3(), (n.centre.as_dvec3(), n.radius as f64));
+                for &(x, nx, w) in &from {
+                    total += w * kernel::point_to_patch(x, nx, &corners[..len], normal, sphere);
                 }
             }
         }
-        (out, len) = next;
-    }
-    (out, len)
-}
-
-/// How far the parts' model of a cluster link may move the whole's: a factor of two either
-/// way (beyond, the two disagree about which way the surfaces face, not how far they are).
-pub const MOST_CORRECTION: f64 = 2.0;
-
-/// How the points' model of a cluster link ([`cluster_factor`]) is corrected by that of its
-/// parts: the ratio of the unit-radiosity transfer summed over the larger end's descendants
-/// two levels down to the whole's, by which the link's factor is scaled. A cluster's centre
-/// lies off its surfaces (inside a room's corner, between a table's top and legs), and the
-/// point model from there is off by several per cent at the distances where the oracle
-/// accepts a link, always the same way for a concave group; the parts' centres lie nearer
-/// their surfaces. The radiosity is still taken from the whole (its lobe), so this corrects
-/// the geometry only. Where the parts' spheres overlap or the ratio passes
-/// [`MOST_CORRECTION`], the parts' model is no better than the whole's, and the ratio is 1.
-pub fn parts_correction(h: &Hierarchy, r: NodeId, s: NodeId) -> f64 {
-    let ratio = || {
-        let whole = unit_transfer(h, r, s).filter(|&w| w > 0.0)?;
-        // The larger end's parts: the smaller end's offset matters less, and both ends'
-        // parts would cost sixteen pairs a link.
-        let whole_end = |id: NodeId| ([id; 4], 1);
-        let ((rs, rl), (ss, sl)) = if h.node(r).radius >= h.node(s).radius {
-            (parts(h, r), whole_end(s))
-        } else {
-            (whole_end(r), parts(h, s))
-        };
-        let mut fine = 0.0;
-        for &a in &rs[..rl] {
-            for &b in &ss[..sl] {
-                fine += unit_transfer(h, a, b)?;
+        None => {
+            let mut kept = kept.borrow_mut();
+            let at = kept.drawn(h, s);
+            let share = area(h, s) / CLUSTER_POINTS as f64;
+            for &(y, ny) in &kept.points[at..at + CLUSTER_POINTS] {
+                let (y, ny) = (y.as_dvec3(), ny.as_dvec3());
+                for &(x, nx, w) in &from {
+                    let d = y - x;
+                    let (a, b) = (nx.dot(d), -ny.dot(d));
+                    if a > 0.0 && b > 0.0 {
+                        let d2 = d.length_squared();
+                        total += w * share * a * b / (PI * d2 * d2);
+                    }
+                }
             }
         }
-        let ratio = fine / whole;
-        (ratio * MOST_CORRECTION >= 1.0 && ratio <= MOST_CORRECTION).then_some(ratio)
+    }
+    total
+}
+
+/// Clusters of at most this many patch roots are taken patch by patch in [`unit_power`],
+/// exactly toward a source and by each patch's rule as a receiver: the rooms of boxes
+/// (six faces a box) are mostly such clusters, and their kept points' noise, a per cent or
+/// two per link and the same for every link of a cluster, put the random furnaces' RMS error
+/// from 0.65 to 0.81 % on floating boxes.
+const EXACT_ROOTS: usize = 8;
+
+/// A node's patch roots where it is a patch (itself) or a cluster of at most
+/// [`EXACT_ROOTS`] of them.
+fn few_roots(h: &Hierarchy, id: NodeId) -> Option<impl Iterator<Item = NodeId>> {
+    let n = h.node(id);
+    let range = if n.is_patch() {
+        id..id + 1
+    } else {
+        h.clusters[n.children as usize].roots.clone()
     };
-    ratio().unwrap_or(1.0)
+    (range.len() <= EXACT_ROOTS).then_some(range)
+}
+
+/// Area of a node's surfaces, m^2, in f64 for a cluster (summed over its roots).
+fn area(h: &Hierarchy, id: NodeId) -> f64 {
+    let n = h.node(id);
+    if n.is_patch() {
+        n.area as f64
+    } else {
+        let (lo, hi) = running_area(h, &h.clusters[n.children as usize].roots);
+        hi - lo
+    }
 }
 
 /// A random point on a node's surfaces (area-uniform) and the normal there: what the
@@ -978,7 +1007,7 @@ mod tests {
     }
 
     #[test]
-    fn a_clusters_parts_correct_its_points_model() {
+    fn a_clusters_kept_points_correct_its_points_model() {
         // A room's corner, floor and wall of 2 x 2 tiles each, seen from a panel of 8 tiles
         // 3 m away that faces it at 45 degrees: the corner cluster's centre lies in the air
         // in front of its tiles.
@@ -1022,26 +1051,34 @@ mod tests {
             .unwrap();
         let rn = h.node(panel);
         assert!(rn.normal.dot(Vec3::new(-1.0, 0.0, -1.0).normalize()) > 0.999);
-        // Exact: the tiles' point-to-polygon factors at the panel tile's centre.
+        // Exact: the tiles' point-to-polygon factors over the panel tile, on a 16 x 16 grid.
         let c = &h.clusters[h.node(corner).children as usize];
-        let exact: f64 = (c.roots.clone())
-            .map(|k| {
-                let (kc, kl) = h.node(k).corners_f64();
-                let (x, n) = (rn.centre.as_dvec3(), rn.normal.as_dvec3());
-                kernel::point_to_polygon(x, n, &kc[..kl], h.node(k).normal.as_dvec3())
-            })
-            .sum();
-        // The model's: the factor times the tiles' area seen along the centres' direction.
+        let (pc, pl) = rn.corners_f64();
+        let mut exact = 0.0;
+        for i in 0..16 {
+            for j in 0..16 {
+                let (u, v) = ((i as f64 + 0.5) / 16.0, (j as f64 + 0.5) / 16.0);
+                let x = sample::map_to_element(&pc[..pl], u, v);
+                for k in c.roots.clone() {
+                    let (kc, kl) = h.node(k).corners_f64();
+                    let (n, m) = (rn.normal.as_dvec3(), h.node(k).normal.as_dvec3());
+                    exact += kernel::point_to_polygon(x, n, &kc[..kl], m) / 256.0;
+                }
+            }
+        }
+        // The points model: the factor times the tiles' area seen along the centres'
+        // direction; the quadrature over the cluster's kept points.
         let g = point_coupling(&h, panel, corner);
         let w = -g.direction;
         let seen = projected_area(&h, corner, w, &axis_weights(w)) as f64;
         let plain = cluster_factor(&h, panel, corner, &g) * seen;
-        let refined = plain * parts_correction(&h, panel, corner);
-        // Measured: the whole's model +9.0 %, its parts' -0.5 %.
+        let kept = RefCell::new(ClusterPoints::new(h.clusters.len(), 1));
+        let quadrature = unit_power(&h, panel, corner, &kept) / rn.area as f64;
+        // Measured: the points model +9.0 %, the quadrature -0.3 %.
         assert!(plain / exact - 1.0 > 0.05, "{plain} vs {exact}");
         assert!(
-            (refined / exact - 1.0).abs() < 0.015,
-            "{refined} vs {exact}"
+            (quadrature / exact - 1.0).abs() < 0.015,
+            "{quadrature} vs {exact}"
         );
     }
 

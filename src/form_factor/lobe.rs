@@ -114,6 +114,32 @@ pub fn toward(lobe: &Lobe, normal: Option<Vec3>, w: Vec3) -> [f64; 3] {
     }
 }
 
+/// One channel's lobe: a cluster's projected area `sum_k A_k max(0, n_k . w)`, what its
+/// [`Lobe`] is at unit radiosity. A cluster link's factor is normalised by it, so that the
+/// link carries the power its quadrature finds whatever the lobe's cut makes of the shape.
+pub type AreaLobe = [f32; 9];
+
+/// Adds `area * max(0, n . w)` to `lobe`.
+pub fn add_area(lobe: &mut AreaLobe, n: Vec3, area: f32) {
+    let y = basis(n);
+    for k in 0..9 {
+        lobe[k] += COSINE[k] * y[k] * area;
+    }
+}
+
+/// The projected area toward the unit direction `w`: exact, `A max(0, n . w)`, where every
+/// cosine added shares the axis `normal`, the order-two expansion (never negative)
+/// otherwise; as [`toward`] is for a lobe of radiosity.
+pub fn area_toward(lobe: &AreaLobe, normal: Option<Vec3>, w: Vec3) -> f64 {
+    match normal {
+        Some(n) => (lobe[0] / (COSINE[0] * Y00)) as f64 * n.dot(w).max(0.0) as f64,
+        None => {
+            let y = basis(w);
+            ((0..9).map(|k| y[k] * lobe[k]).sum::<f32>()).max(0.0) as f64
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

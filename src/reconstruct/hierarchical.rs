@@ -240,10 +240,14 @@ fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -
                 Some(n) => n.dot(u).max(0.0) as f64,
                 None => lobe::cosine(u, r.normal),
             };
-            // At the point: the same model from the point, with its own cosine, corrected
-            // as the link's factor is (from the clusters' parts).
+            // At the point: the same model from the point, with its own cosine, scaled as
+            // the link's factor is.
+            let Some(correction) = l.correction() else {
+                // No model to move from the centre to the point: the push's value holds.
+                continue;
+            };
             let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source);
-            let f = l.visibility as f64 * (l.correction() * at_point - l.factor as f64 * cosine);
+            let f = l.visibility as f64 * (correction * at_point - l.factor as f64 * cosine);
             let b = solution.radiosity[l.source as usize];
             for k in 0..3 {
                 sum[k] += f * b[k];
@@ -305,15 +309,19 @@ impl Gather<'_> {
             return;
         }
         // The solver's model, the cluster seen as a disk of its projected area, at the
-        // point, with the link's correction from the clusters' parts.
+        // point, scaled as the link's factor is.
         let h = &solution.hierarchy;
-        let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source);
-        if at_point <= 0.0 {
+        let scaled = match l.correction() {
+            Some(c) => c * link::cluster_factor_at(h, point.x, point.normal, l.source),
+            // No model to move from the receiver's centre to the point: the link's factor.
+            None => l.factor as f64,
+        };
+        if scaled <= 0.0 {
             return;
         }
         let w = (point.x - s.centre.as_dvec3()).normalize().as_vec3();
         let i = solution.cluster_intensity(l.source, w);
-        let f = l.visibility as f64 * l.correction() * at_point;
+        let f = l.visibility as f64 * scaled;
         for k in 0..3 {
             self.irradiance[k] += f * i[k];
         }

@@ -314,19 +314,31 @@ fn gather_with(
 ) -> (LitMesh, ReconstructReport) {
     let start = Instant::now();
     let (triangles, normals) = display_topology(display);
-    // Per node: a polygon it lies on and the mean centroid of its elements, used to nudge
-    // border nodes a hair (1 % of the way) into their surface, where kernel and rays are
-    // well defined.
-    let mut polygon = vec![0u32; display.nodes.len()];
+    // Per node: a polygon it lies on and the mean centroid of that polygon's elements
+    // around it, used to nudge border nodes a hair (1 % of the way) into the polygon, where
+    // kernel and rays are well defined. Only that polygon's: a node of a curved surface is
+    // shared by several polygons, and the mean of all their centroids may lie on another
+    // one, where the point is then found on none (inside a tessellated sphere, the ring of
+    // nodes around each pole read black).
+    let mut polygon = vec![u32::MAX; display.nodes.len()];
     let mut centroid_sum = vec![DVec3::ZERO; display.nodes.len()];
     let mut count = vec![0u32; display.nodes.len()];
     for e in &display.elements {
         for &v in e.corners() {
-            polygon[v as usize] = e.polygon;
-            centroid_sum[v as usize] += e.centroid.as_dvec3();
-            count[v as usize] += 1;
+            let v = v as usize;
+            if polygon[v] == u32::MAX {
+                polygon[v] = e.polygon;
+            }
+            if polygon[v] == e.polygon {
+                centroid_sum[v] += e.centroid.as_dvec3();
+                count[v] += 1;
+            }
         }
     }
+    polygon
+        .iter_mut()
+        .filter(|p| **p == u32::MAX)
+        .for_each(|p| *p = 0);
     let done = AtomicUsize::new(0);
     let total = display.nodes.len();
     progress.start(Stage::Gather, total as u64);

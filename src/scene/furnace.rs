@@ -82,38 +82,7 @@ pub struct Furnace {
     solids: Vec<Solid>,
 }
 
-/// Error statistics of a set of vertices against the exact radiosity.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ErrorStats {
-    /// Vertices counted.
-    pub vertices: usize,
-    /// Root mean square of the relative error (largest over the channels, per vertex).
-    pub rms: f64,
-    /// Largest relative error, signed.
-    pub max: f64,
-    /// Where the largest error is.
-    pub worst: Vec3,
-}
-
-impl ErrorStats {
-    /// The statistics of `(error, where)` pairs.
-    fn of(errors: &[(f64, Vec3)]) -> Self {
-        let squares: f64 = errors.iter().map(|(e, _)| e * e).sum();
-        let (max, worst) = errors.iter().copied().fold((0.0f64, Vec3::ZERO), |m, e| {
-            if e.0.abs() > m.0.abs() {
-                e
-            } else {
-                m
-            }
-        });
-        ErrorStats {
-            vertices: errors.len(),
-            rms: (squares / errors.len().max(1) as f64).sqrt(),
-            max,
-            worst,
-        }
-    }
-}
+pub use super::zoo::ErrorStats;
 
 /// A lit mesh of a furnace, scored: every vertex that sees into the room, and those of
 /// them farther than [`CLEARANCE`] from any other solid (the room's faces, the boxes).

@@ -27,6 +27,7 @@ pub mod furnace;
 pub mod generate;
 mod surfaces;
 pub(crate) mod triangulate;
+pub mod zoo;
 
 pub use builtin::{builtin, builtin_names, cornell_box};
 pub use clean::LENGTH_TOLERANCE;

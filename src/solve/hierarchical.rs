@@ -26,10 +26,12 @@
 //! - with a cluster: the largest power the pair could carry, bounded with the gap between the
 //!   bounding spheres, relative to the receiver's radiosity (a cluster's mean over its
 //!   patches) where either end is a patch, and to a tenth of the scene's mean emitted
-//!   radiosity between two clusters. The link's factor, the ends taken as points, is
-//!   corrected by the same model over the larger end's parts two levels down. It knows
-//!   nothing of which way the ends' patches face, so a link whose shadow rays drew no pair
-//!   of points facing each other (two sides of a sphere) is dropped.
+//!   radiosity between two clusters. The link's factor is scaled so that the gather
+//!   carries the power a quadrature over the ends' points finds at unit radiosity
+//!   ([`link::unit_power`]): the ends taken as points at their centres are off by tens of
+//!   per cent where a cluster is concave or near. A link whose shadow rays drew no pair of
+//!   points facing each other (two sides of a sphere), or whose quadrature found none, is
+//!   dropped.
 //!
 //! Two parts of one convex surface (a sphere's) see nothing of each other, so they are
 //! never linked, and a cluster of one convex surface has no links among its parts. (Their
@@ -273,6 +275,9 @@ struct Solver<'a> {
     power: Vec<[[f64; 3]; 6]>,
     /// Per cluster: projected power `sum B A max(0, n . w)` as a lobe, what is gathered.
     lobes: Vec<Lobe>,
+    /// Per cluster: projected area `sum A max(0, n . w)` as a lobe, the power's at unit
+    /// radiosity, which a cluster link's factor is normalised by.
+    area_lobes: Vec<lobe::AreaLobe>,
     /// Per node: irradiance gathered over its own links (patches and flat clusters, whose
     /// patches share the normal it is for).
     gathered: Vec<[f64; 3]>,
@@ -374,6 +379,7 @@ impl<'a> Solver<'a> {
             power: vec![[[0.0; 3]; 6]; clusters],
             gathered: vec![[0.0; 3]; n],
             lobes: vec![Lobe::default(); clusters],
+            area_lobes: Vec::new(),
             binned: vec![Lobe::default(); clusters],
             total: vec![[0.0; 3]; n],
             from_clusters: vec![[0.0; 3]; roots],
@@ -394,7 +400,51 @@ impl<'a> Solver<'a> {
         s.visible = (s.h.nodes.iter().zip(&s.uncovered))
             .map(|(n, u)| n.area * u)
             .collect();
+        // Clusters are numbered before their children: from the last, each child's lobe
+        // is whole when its parent's is summed.
+        let mut area_lobes = vec![lobe::AreaLobe::default(); clusters];
+        for slot in (0..clusters).rev() {
+            for c in s.h.clusters[slot].children {
+                let child = s.h.node(c);
+                if child.is_patch() {
+                    lobe::add_area(&mut area_lobes[slot], child.normal, s.visible[c as usize]);
+                } else {
+                    let below = area_lobes[child.children as usize];
+                    (0..9).for_each(|k| area_lobes[slot][k] += below[k]);
+                }
+            }
+        }
+        s.area_lobes = area_lobes;
         s
+    }
+
+    /// The factor of a link with a cluster end, such that the gather carries `power`, what
+    /// the link carries at unit radiosity ([`link::unit_power`]): that power over what the gather makes
+    /// of a unit factor, the receiver's area (a patch) or projected area toward the source
+    /// (a cluster) times the source's projected area toward the receiver (a cluster; a
+    /// patch source's factor holds its own). The gather's points model between the centres
+    /// is off by tens of per cent for concave or near clusters, always the same way for a
+    /// shape (inside a sphere, every patch's sum of factors was 0.92).
+    fn cluster_link_factor(&self, r: NodeId, s: NodeId, u: Vec3, power: f64) -> f64 {
+        let projected = |id: NodeId, w: Vec3| {
+            let n = self.h.node(id);
+            if n.is_patch() {
+                1.0
+            } else {
+                let slot = n.children as usize;
+                lobe::area_toward(&self.area_lobes[slot], self.h.clusters[slot].normal, w)
+            }
+        };
+        let receiving = if self.h.node(r).is_patch() {
+            self.h.node(r).area as f64
+        } else {
+            projected(r, u)
+        };
+        let unit = receiving * projected(s, -u);
+        if unit <= 0.0 {
+            return 0.0;
+        }
+        power / unit
     }
 
     fn rho(&self, id: NodeId) -> f64 {
@@ -762,15 +812,12 @@ impl<'a> Solver<'a> {
         if visibility == 0.0 {
             return true;
         }
-        // The factor (its parts' model) only for links kept: most that are dropped are
-        // pairs whose rays found no facing points.
+        // The factor only for links kept: most that are dropped are pairs whose rays found
+        // no facing points. Until the links settle, the points model between the centres;
+        // then the quadrature ([`Solver::finish_cluster_factors`]).
         let (factor, correction) = match old {
             Some(l) => (l.factor, l.spread),
-            None => {
-                let correction = link::parts_correction(&self.h, r, s);
-                let factor = link::cluster_factor(&self.h, r, s, &g) * correction;
-                (factor as f32, correction as f32)
-            }
+            None => (link::cluster_factor(&self.h, r, s, &g) as f32, 1.0),
         };
         out.push(Link {
             receiver: r,
@@ -796,6 +843,61 @@ impl<'a> Solver<'a> {
             changes += self.consider(c, &mut stack, &mut out) as usize;
         }
         (out, changes)
+    }
+
+    /// Gives every settled link with a cluster end the factor of
+    /// [`Solver::cluster_link_factor`], and the ratio of it to the points model between the
+    /// ends' centres, by which the display moves the model to its points
+    /// ([`Link::correction`]); drops those whose quadrature finds no pair of points facing.
+    /// Done once the refinement has settled: a link made in one pass may be split in the
+    /// next, and the quadrature is what a cluster link costs most (`room-100k`: 0.84 M
+    /// cluster links, 1.1 s).
+    fn finish_cluster_factors(&mut self, links: &mut Vec<Link>) {
+        // Links between the same two nodes, either way, carry the same power at unit
+        // radiosity (`A_R F_RS = A_S F_SR`): one quadrature serves both, and reciprocity
+        // holds exactly. It is taken with a patch end, if any, as the receiver.
+        let pair = |l: &Link| (l.receiver.min(l.source), l.receiver.max(l.source));
+        let mut order: Vec<u32> = (0..links.len() as u32)
+            .filter(|&k| {
+                let l = &links[k as usize];
+                !(self.h.node(l.receiver).is_patch() && self.h.node(l.source).is_patch())
+            })
+            .collect();
+        order.sort_unstable_by_key(|&k| pair(&links[k as usize]));
+        let mut keep = vec![true; links.len()];
+        let mut at = 0;
+        while at < order.len() {
+            let (a, b) = pair(&links[order[at] as usize]);
+            let end = at + order[at..].partition_point(|&k| pair(&links[k as usize]) == (a, b));
+            let (r, s) = if self.h.node(b).is_patch() {
+                (b, a)
+            } else {
+                (a, b)
+            };
+            let power = link::unit_power(&self.h, r, s, &self.cluster_points);
+            for &k in &order[at..end] {
+                let l = &mut links[k as usize];
+                let g = link::point_coupling(&self.h, l.receiver, l.source);
+                let factor = self.cluster_link_factor(l.receiver, l.source, g.direction, power);
+                if factor <= 0.0 {
+                    keep[k as usize] = false;
+                    continue;
+                }
+                let model = link::cluster_factor(&self.h, l.receiver, l.source, &g);
+                l.factor = factor as f32;
+                l.spread = if model > 0.0 {
+                    (factor / model) as f32
+                } else {
+                    link::NO_MODEL
+                };
+            }
+            at = end;
+        }
+        let mut k = 0;
+        links.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
     }
 
     /// Estimates the visibility of links that carry power but have none yet.
@@ -1451,8 +1553,15 @@ fn solve_then<T>(
         }
         passes += 1;
     }
-    s.finish_visibility(&mut links);
     let t = Instant::now();
+    s.finish_visibility(&mut links);
+    let t_factors = Instant::now();
+    s.finish_cluster_factors(&mut links);
+    tracing::debug!(
+        seconds = t_factors.elapsed().as_secs_f64(),
+        links = links.len(),
+        "cluster factors"
+    );
     // Sorted by receiver (as the solution keeps them), the final sweeps write the
     // irradiance in order; a split source's children take its place.
     links.sort_unstable_by_key(|l| (l.receiver, l.source));
@@ -1614,14 +1723,18 @@ mod tests {
         for (m, share) in scene.materials.iter().zip(&shares) {
             // Measured, seed 1: walls and ceiling 0.983 (the ceiling behind the light
             // panels sends its light into their black backs, 1.6 % of that material's
-            // area), floor 0.997, wood 0.978, light 1.000, the spheres' four paints 0.944
-            // to 0.976. A cluster tree that kept each sphere whole (split by the surface
-            // area heuristic) delivered 0.84 to 0.95 of the paints' light, most of it lost
-            // on the way to the walls through clusters that hold spheres and a table,
-            // whose shadow rays leave mostly from the table: weighing each ray by the
-            // radiosity where it leaves brought that back to 0.91 to 0.99.
+            // area), floor 0.993, wood 0.964, light 1.000, the spheres' four paints 0.974
+            // to 1.031 (their mean 1.008). With the cluster links' factors from the points
+            // model between their centres (and a correction from their parts) the paints
+            // delivered 0.944 to 0.976, all low; the quadrature over kept points is
+            // unbiased, and its error is the points' (sixteen a cluster). A cluster tree
+            // that kept each sphere whole (split by the surface area heuristic) delivered
+            // 0.84 to 0.95 of the paints' light, most of it lost on the way to the walls
+            // through clusters that hold spheres and a table, whose shadow rays leave
+            // mostly from the table: weighing each ray by the radiosity where it leaves
+            // brought that back to 0.91 to 0.99.
             assert!(
-                (0.93..1.02).contains(share),
+                (0.95..1.05).contains(share),
                 "{} delivers {share} of its light: {shares:?}",
                 m.name
             );
@@ -1696,7 +1809,7 @@ mod tests {
     }
 
     #[test]
-    fn cluster_links_carry_the_parts_correction_of_their_factor() {
+    fn cluster_links_carry_the_ratio_of_their_factor_to_the_points_model() {
         // The display scales its points' model by the correction a link keeps: it must be
         // the ratio of the link's factor to the model between the ends' centres.
         let (_, solution, ()) = solved_room(1_000, |_, _| ());
@@ -1708,10 +1821,11 @@ mod tests {
             }
             with_clusters += 1;
             let c = l.correction();
-            assert!(
-                (1.0 / link::MOST_CORRECTION..=link::MOST_CORRECTION).contains(&c),
-                "{l:?}"
-            );
+            assert!(l.factor > 0.0, "{l:?} carries nothing");
+            let Some(c) = c else {
+                continue;
+            };
+            assert!(c.is_finite() && c > 0.0, "{l:?}");
             corrected += usize::from(c != 1.0);
             let g = link::point_coupling(h, l.receiver, l.source);
             let model = link::cluster_factor(h, l.receiver, l.source, &g) * c;

@@ -1,0 +1,62 @@
+//! The geometry zoo (`scene::zoo`): closed scenes of every kind of shape where every surface
+//! emits `pi (1 - rho)` and reflects `rho`, so that `B = pi` exactly at every vertex that
+//! sees into the scene. The bounds are about twice the errors measured on these seeds
+//! (BENCHMARKS.md, "Geometry zoo", has the whole zoo).
+
+mod common;
+
+use common::run;
+use radiosity::mesh::Resolution;
+use radiosity::pipeline::Settings;
+use radiosity::scene::zoo::{case, ErrorStats, Reflectance, Shape};
+use radiosity::solve::Method;
+
+/// The errors of the zoo's `shape` at `seed` and uniform reflectance `rho`.
+fn errors(shape: Shape, seed: u64, rho: f64, settings: &Settings) -> ErrorStats {
+    let c = case(shape, seed, Reflectance::Uniform(rho));
+    let e = c.errors(&run(&c.scene, settings).lit);
+    assert!(
+        e.vertices > 100,
+        "{shape:?} {seed}: {} vertices",
+        e.vertices
+    );
+    e
+}
+
+#[test]
+fn hierarchical_radiosity_finds_the_furnace_value_inside_a_tessellated_sphere() {
+    // Seeds 1 and 2: 800 and 338 polygons. Measured RMS and worst vertex: 0.64 % and
+    // +1.7 %, 0.65 % and +1.9 % at rho 0.5; 1.1 % and +2.6 %, 1.3 % and +4.6 % at 0.9. With
+    // the cluster links' factors from the points model between their centres, every
+    // patch's factors summed to 0.92 and the inside of a sphere of 768 faces read 12 % low
+    // at rho 0.5, 45 % at 0.9; the ring of display vertices about each pole read black.
+    for (rho, rms, worst) in [(0.5, 0.012, 0.035), (0.9, 0.025, 0.08)] {
+        for seed in [1, 2] {
+            let e = errors(Shape::SphereInside, seed, rho, &Settings::default());
+            assert!(
+                e.rms < rms && e.max.abs() < worst,
+                "rho {rho} seed {seed}: {e:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn dense_radiosity_finds_the_furnace_value_on_curved_solids_slabs_concave_rooms_and_t_junctions() {
+    let mut settings = Settings::default();
+    settings.solver.method = Method::GaussSeidel;
+    settings.resolution = Resolution::ElementCount(600);
+    // Measured over seeds 0 and 1 at 600 elements, RMS at most 0.21 % and the worst vertex
+    // 1.9 % (a ball at rho 0.9).
+    for shape in [Shape::Ball, Shape::Slabs, Shape::URoom, Shape::TJunctions] {
+        for rho in [0.5, 0.9] {
+            for seed in [0, 1] {
+                let e = errors(shape, seed, rho, &settings);
+                assert!(
+                    e.rms < 5e-3 && e.max.abs() < 0.04,
+                    "{shape:?} rho {rho} seed {seed}: {e:?}"
+                );
+            }
+        }
+    }
+}
