@@ -159,6 +159,11 @@ const UNIFORM: f64 = 1e-2;
 /// extrapolate.
 const STEADY: f64 = 0.05;
 
+/// The relative change below which a sweep that changes the leaves no less than the one
+/// before it ends the solve: the clusters' lobes and the leaves' slopes are single
+/// precision, and their rounding leaves a cycle of that size that no sweep can remove.
+const ROUNDING: f64 = f32::EPSILON as f64;
+
 /// Settings of the hierarchical solver.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -1318,7 +1323,8 @@ impl<'a> Solver<'a> {
     /// several modes decay at once the jump excites the others; a jump after which the sweep
     /// changes the leaves more than the sweep before it did has not paid, and the solver
     /// stops jumping (else, in a furnace of crossing boxes, each jump grew the change by
-    /// half again and the sweeps diverged).
+    /// half again and the sweeps diverged). Below [`ROUNDING`] a sweep that changes the
+    /// leaves no less than the one before has met the rounding floor, and ends the solve.
     fn solve(
         &mut self,
         links: &[Link],
@@ -1352,7 +1358,7 @@ impl<'a> Solver<'a> {
             } else {
                 r
             };
-            if r < tolerance {
+            if r < tolerance || (r < ROUNDING && r >= before) {
                 return Ok(history.len() - first);
             }
         }
