@@ -91,14 +91,16 @@ fn main() -> anyhow::Result<()> {
                     let e = c.errors(&out.lit);
                     if per_case {
                         eprintln!(
-                            "{} {name} {rho} seed {seed}: {} polygons, {} vertices, RMS {:.3} %, mean {:+.3} %, worst {:+.2} % at {}",
+                            "{} {name} {rho} seed {seed}: {} polygons, {} vertices, RMS {:.3} %, mean {:+.3} %, worst {:+.2} % at {}, light lost {:+.2} %{}",
                             shape.name(),
                             c.scene.polygons.len(),
                             e.vertices,
                             100.0 * e.rms,
                             100.0 * e.mean,
                             100.0 * e.max,
-                            e.worst
+                            e.worst,
+                            100.0 * out.report.escape.lost,
+                            if out.report.escape.warning.is_some() { " (warned)" } else { "" }
                         );
                     }
                     rms += e.rms;

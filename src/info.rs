@@ -4,7 +4,7 @@
 //! the memory it would need.
 
 use crate::memory;
-use crate::mesh::Resolution;
+use crate::mesh;
 use crate::pipeline::{self, Overrides, Quality, Settings};
 use crate::scene::{Scene, SceneReport};
 use crate::solve::Method;
@@ -155,15 +155,14 @@ pub fn describe(scene: &Scene, overrides: &Overrides) -> SceneInfo {
     }
 }
 
-/// The estimate for one preset. Meshing is not run: every polygon takes at least one
-/// element, so the element count is about the larger of the target and the polygon count.
+/// The estimate for one preset. Meshing is not run, only planned (the element count of
+/// the polygons whole, contact footprints not cut out).
 fn cost(scene: &Scene, quality: Quality, settings: &Settings, limit: u64) -> PresetCost {
     let method = settings.solver.method.resolve(settings.basis);
-    let target = match settings.resolution {
-        Resolution::ElementCount(n) => n,
-        Resolution::ElementSize(h) => (scene.total_area() / (h * h).max(1e-300)).ceil() as usize,
+    let elements = match mesh::Domain::whole(scene).plan(settings.resolution) {
+        Ok((_, count)) => count,
+        Err(_) => scene.polygons.len(),
     };
-    let elements = target.max(scene.polygons.len());
     let bytes = if method == Method::Hierarchical {
         pipeline::estimate_hierarchical_bytes(scene, elements, settings.hierarchy.link_tolerance)
     } else {

@@ -99,7 +99,8 @@ struct Common {
     /// [default: default, or a scene file's]
     #[arg(long)]
     quality: Option<Quality>,
-    /// Target number of elements [default: from the preset]
+    /// Target number of elements, counted on the polygons larger than an element (each
+    /// smaller one is one element more) [default: from the preset]
     #[arg(long, conflicts_with = "element_size")]
     elements: Option<usize>,
     /// Target element edge length in metres [default: from the preset]

@@ -12,6 +12,7 @@ use crate::mesh::{self, Mesh, MeshError, MeshReport, Resolution};
 use crate::progress::Progress;
 use crate::reconstruct::{self, ElementSolution, LitMesh, ReconstructReport, ReconstructSettings};
 use crate::scene::Scene;
+use crate::solve::escape::{self, EscapeCheck};
 use crate::solve::hierarchical::{
     self, HierarchicalSettings, HierarchicalSolution, HierarchyReport,
 };
@@ -400,6 +401,8 @@ pub struct Report {
     pub hierarchy: Option<HierarchyReport>,
     /// Solver.
     pub solve: SolveReport,
+    /// The light the solution lets escape, against what rays find leaving the scene.
+    pub escape: EscapeCheck,
     /// Reconstruction.
     pub reconstruct: ReconstructReport,
     /// Estimated bytes of the solution: the form factor matrix (and factorization) of the
@@ -663,6 +666,7 @@ fn run_hierarchical(
             ..Default::default()
         },
         hierarchy: Some(solved.report.clone()),
+        escape: escape_check(&lit, &solve_report, &visibility, settings.hierarchy.seed),
         solve: solve_report.clone(),
         reconstruct: reconstruct_report,
         estimated_bytes,
@@ -781,6 +785,12 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
         visibility_backend: visibility.name().to_string(),
         form_factors: ff_report,
         hierarchy: None,
+        escape: escape_check(
+            &lit,
+            &solution.report,
+            &visibility,
+            settings.form_factors.seed,
+        ),
         solve: solution.report.clone(),
         reconstruct: reconstruct_report,
         estimated_bytes,
@@ -929,6 +939,12 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
             visibility_backend: visibility.name().to_string(),
             form_factors: ff_report,
             hierarchy: None,
+            escape: escape_check(
+                &lit,
+                &solution.report,
+                &visibility,
+                settings.form_factors.seed,
+            ),
             solve: solution.report.clone(),
             reconstruct: reconstruct_report,
             estimated_bytes,
@@ -947,6 +963,20 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
             report,
         });
     }
+}
+
+/// [`escape::check`] of a solution, its warning logged.
+fn escape_check(
+    lit: &LitMesh,
+    solve: &SolveReport,
+    visibility: &Visibility,
+    seed: u64,
+) -> EscapeCheck {
+    let check = escape::check(lit, &solve.energy, visibility, escape::RAYS, seed);
+    if let Some(w) = &check.warning {
+        tracing::warn!("{w}");
+    }
+    check
 }
 
 /// A camera for scenes that bring none: it looks at the centre of the bounding box from the
@@ -998,7 +1028,8 @@ impl Report {
             "scene {}: {} polygons ({} faces read, {} degenerate dropped, {} non-planar split, {} non-convex triangulated, {} duplicate), {} elements, {} nodes{}\n\
              \x20 visibility    {} ({:.2} s)\n\
              \x20 form factors  {} pairs ({} cast no rays), {} rays, {} buried receivers, {:.2} s\n\
-             \x20 solve         {}: {} iterations, residual {:.2e}, {:.1} % of the light escapes, energy imbalance {:.1e}, {:.2} s\n\
+             \x20 solve         {}: {} iterations, residual {:.2e}, energy imbalance {:.1e}, {:.2} s\n\
+             \x20 escape        {:.1} ± {:.1} % of the light leaving the surfaces leaves the scene ({} rays); the solution lets {:.1} % escape\n\
              \x20 reconstruct   {} vertices, {} triangles, {} rays, {:.2} s\n\
              \x20 rays          {:.1} M/s over form factors and gather\n\
              \x20 memory        {} estimated, peak {}\n",
@@ -1025,9 +1056,12 @@ impl Report {
             s.method,
             s.iterations,
             s.residual,
-            100.0 * s.energy.escaped.iter().sum::<f64>() / s.energy.emitted.iter().sum::<f64>().max(1e-300),
             s.energy.relative_imbalance.iter().fold(0.0f64, |m, x| m.max(x.abs())),
             t.solve,
+            100.0 * self.escape.rays,
+            100.0 * self.escape.noise,
+            self.escape.cast,
+            100.0 * self.escape.solution,
             self.reconstruct.vertices,
             self.reconstruct.triangles,
             self.reconstruct.rays,
@@ -1059,7 +1093,12 @@ impl Report {
                 self.adaptive.last().map_or(0, |p| p.hanging),
             )
         };
-        summary + &links + &estimate + &adaptive
+        let warning = self
+            .escape
+            .warning
+            .as_ref()
+            .map_or(String::new(), |w| format!("\x20 WARNING       {w}\n"));
+        summary + &links + &estimate + &adaptive + &warning
     }
 }
 

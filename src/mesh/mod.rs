@@ -100,7 +100,11 @@ impl Mesh {
 pub enum Resolution {
     /// Target element edge length, m.
     ElementSize(f64),
-    /// Approximate total number of elements.
+    /// Approximate number of elements on the polygons larger than an element; a polygon
+    /// smaller than one is one element more, over the count. (Were they counted, a scene of
+    /// many small polygons, such as a scanned mesh, would spend the count on them and leave
+    /// its large walls one element each, whose centroids are poor witnesses of all they
+    /// see.)
     ElementCount(usize),
 }
 
@@ -273,20 +277,36 @@ fn count_elements(extents: &[(f64, Option<f64>)], h: f64) -> usize {
         .sum()
 }
 
-/// Edge length whose element count is closest to `target` (bisection; the count is monotone).
+/// Elements of the polygons of [`extents`] that meshing at edge length `h` splits: those
+/// left whole are not counted.
+fn count_split(extents: &[(f64, Option<f64>)], h: f64) -> usize {
+    (extents.iter())
+        .map(|&(a, b)| {
+            let n = cells(a, h);
+            let m = b.map_or(n, |b| cells(b, h));
+            if n * m > 1 {
+                n * m
+            } else {
+                0
+            }
+        })
+        .sum()
+}
+
+/// Edge length whose count of split polygons' elements is closest to `target` (bisection; the count is monotone).
 fn size_for_count(scene: &Scene, extents: &[(f64, Option<f64>)], target: usize) -> f64 {
     let diagonal = scene.diagonal() as f64;
     let (mut lo, mut hi) = (diagonal * 1e-6, diagonal * 2.0);
     for _ in 0..60 {
         let mid = (lo * hi).sqrt();
-        if count_elements(extents, mid) > target {
+        if count_split(extents, mid) > target {
             lo = mid;
         } else {
             hi = mid;
         }
     }
     // `hi` gives at most `target`; take `lo` if it is closer.
-    let (c_lo, c_hi) = (count_elements(extents, lo), count_elements(extents, hi));
+    let (c_lo, c_hi) = (count_split(extents, lo), count_split(extents, hi));
     if c_lo.abs_diff(target) < c_hi.abs_diff(target) {
         lo
     } else {

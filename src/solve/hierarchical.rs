@@ -71,7 +71,7 @@
 use super::{EnergyBalance, Method, SolveError, SolveReport, SolverSettings};
 use crate::form_factor::link::{self, ClusterPoints, Link, ShadowRays, UNKNOWN};
 use crate::form_factor::lobe::{self, Lobe};
-use crate::form_factor::sample::{self, Rng};
+use crate::form_factor::sample::Rng;
 use crate::form_factor::{kernel, BURIED_FRACTION};
 use crate::mesh::contact::Footprints;
 use crate::mesh::hierarchy::{along, axis_weights, Hierarchy, NodeId, NO_NODE};
@@ -1392,6 +1392,7 @@ impl<'a> Solver<'a> {
             );
             for c in 0..3 {
                 e.emitted[c] += a * ex[c];
+                e.leaving[c] += a * b[c];
                 e.absorbed[c] += a * (1.0 - rho[c]) * h[c];
                 e.escaped[c] += a * (b[c] - h[c]);
             }
@@ -1457,31 +1458,19 @@ fn check_solvable(scene: &Scene, visibility: &Visibility, seed: u64) -> Result<(
         return Ok(());
     };
     // Triangles of the polygons' fans, drawn in proportion to their area.
-    let triangles: Vec<[DVec3; 3]> = crate::pipeline::scene_triangles(scene)
+    let triangles: Vec<([DVec3; 3], f64)> = crate::pipeline::scene_triangles(scene)
         .iter()
-        .map(|t| t.map(|v| v.as_dvec3()))
+        .map(|t| {
+            let [a, b, c] = t.map(|v| v.as_dvec3());
+            ([a, b, c], 0.5 * (b - a).cross(c - a).length())
+        })
         .collect();
-    let mut cumulative = Vec::with_capacity(triangles.len());
-    let mut total = 0.0;
-    for [a, b, c] in &triangles {
-        total += 0.5 * (b - a).cross(c - a).length();
-        cumulative.push(total);
-    }
-    let reach = 2.0 * scene.diagonal() as f64;
-    let offset = 1e-5 * scene.diagonal() as f64;
-    let mut rng = Rng::for_pair(seed, u64::MAX, 0);
-    for _ in 0..LEAK_RAYS {
-        let at = cumulative.partition_point(|&s| s < rng.next_f64() * total);
-        let [a, b, c] = triangles[at.min(triangles.len() - 1)];
-        let n = (b - a).cross(c - a).normalize();
-        let x = sample::map_to_element(&[a, b, c], rng.next_f64(), rng.next_f64()) + offset * n;
-        // A cosine-weighted direction: light leaves a diffuse surface so.
-        let (r, phi) = (rng.next_f64().sqrt(), 2.0 * PI * rng.next_f64());
-        let (t1, t2) = n.any_orthonormal_pair();
-        let d = r * phi.cos() * t1 + r * phi.sin() * t2 + (1.0 - r * r).sqrt() * n;
-        if !visibility.occluded(x.as_vec3(), (x + reach * d).as_vec3()) {
-            return Ok(());
-        }
+    let normals: Vec<DVec3> = (triangles.iter())
+        .map(|([a, b, c], _)| (b - a).cross(c - a).normalize_or_zero())
+        .collect();
+    let shares = super::escape::share_escaping(&triangles, &normals, visibility, LEAK_RAYS, seed);
+    if shares.is_some_and(|(escaped, _)| escaped > 0) {
+        return Ok(());
     }
     Err(SolveError::NoSolution {
         channel,
@@ -1699,6 +1688,7 @@ impl HierarchicalSolution {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::form_factor::sample;
     use crate::scene::generate;
 
     /// A generated room of about `triangles` triangles, solved at the default settings,

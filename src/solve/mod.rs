@@ -16,6 +16,7 @@
 //! factors, `A` element area.
 
 mod direct;
+pub mod escape;
 pub mod hierarchical;
 mod iterative;
 mod progressive;
@@ -254,6 +255,7 @@ impl<'a> System<'a> {
             for c in 0..3 {
                 let a = self.area[i];
                 e.emitted[c] += a * self.emission[i][c];
+                e.leaving[c] += a * b[c][i];
                 e.absorbed[c] += a * (1.0 - self.reflectance[i][c]) * h[c];
                 e.escaped[c] += a * b[c][i] * (1.0 - row_sum);
             }
@@ -332,6 +334,8 @@ fn dot3(row: &[f32], b: &Channels) -> [f64; 3] {
 pub struct EnergyBalance {
     /// Emitted: `sum A_i E_i`.
     pub emitted: [f64; 3],
+    /// Leaving the surfaces, emitted and reflected: `sum A_i B_i`.
+    pub leaving: [f64; 3],
     /// Absorbed: `sum A_i (1 - rho_i) H_i`, H the irradiance.
     pub absorbed: [f64; 3],
     /// Leaving the scene. Element solvers: `sum A_i B_i (1 - sum_j F_ij)`, the light sent
