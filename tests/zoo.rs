@@ -60,3 +60,28 @@ fn dense_radiosity_finds_the_furnace_value_on_curved_solids_slabs_concave_rooms_
         }
     }
 }
+
+#[test]
+fn an_element_count_is_spent_on_the_walls_beside_a_mesh_of_small_triangles() {
+    // The blob: 1,300 small triangles standing in a room, 600 elements asked for. When
+    // every polygon counted against the 600, each wall stayed one element, whose centroid
+    // stands badly for what the wall sees past the blob: seed 0 read 6.1 % dark on
+    // average and lost a tenth of the light leaving its surfaces. Measured now on seeds 0
+    // and 1: mean -0.24 % and -0.10 %, none lost (0.01 %); the worst vertices (21 to 56 %)
+    // are where the blob touches the floor.
+    let mut settings = Settings::default();
+    settings.solver.method = Method::GaussSeidel;
+    settings.resolution = Resolution::ElementCount(600);
+    settings.reconstruct.method = radiosity::reconstruct::Method::Average;
+    for seed in [0, 1] {
+        let c = case(Shape::Blob, seed, Reflectance::Uniform(0.5));
+        let out = run(&c.scene, &settings);
+        let e = c.errors(&out.lit);
+        assert!(e.mean.abs() < 5e-3 && e.rms < 0.05, "seed {seed}: {e:?}");
+        let escape = &out.report.escape;
+        assert!(
+            escape.lost.abs() < 2e-3 && escape.warning.is_none(),
+            "{escape:?}"
+        );
+    }
+}

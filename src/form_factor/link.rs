@@ -368,10 +368,10 @@ fn points_factor(h: &Hierarchy, u: Vec3, distance: f64, normal: Option<Vec3>, s:
 /// across it, 40 % low), always the same way for a given shape; the kept points are within
 /// about 1.5 % per link and unbiased, and the kernels over few roots exact, and a cluster
 /// link's factor is scaled so that it carries `T` (see [`crate::solve::hierarchical`]).
-pub fn unit_power(h: &Hierarchy, r: NodeId, s: NodeId, kept: &RefCell<ClusterPoints>) -> f64 {
+/// Both ends' points must be drawn ([`ClusterPoints::draw`]).
+pub fn unit_power(h: &Hierarchy, r: NodeId, s: NodeId, kept: &ClusterPoints) -> f64 {
     let mut from = Vec::with_capacity(CLUSTER_POINTS);
     {
-        let mut kept = kept.borrow_mut();
         match few_roots(h, r) {
             Some(roots) => {
                 for root in roots {
@@ -384,9 +384,8 @@ pub fn unit_power(h: &Hierarchy, r: NodeId, s: NodeId, kept: &RefCell<ClusterPoi
                 }
             }
             None => {
-                let at = kept.drawn(h, r);
                 let share = area(h, r) / CLUSTER_POINTS as f64;
-                let set = &kept.points[at..at + CLUSTER_POINTS];
+                let set = kept.set(h, r);
                 from.extend(
                     set.iter()
                         .map(|&(p, n)| (p.as_dvec3(), n.as_dvec3(), share)),
@@ -408,10 +407,8 @@ pub fn unit_power(h: &Hierarchy, r: NodeId, s: NodeId, kept: &RefCell<ClusterPoi
             }
         }
         None => {
-            let mut kept = kept.borrow_mut();
-            let at = kept.drawn(h, s);
             let share = area(h, s) / CLUSTER_POINTS as f64;
-            for &(y, ny) in &kept.points[at..at + CLUSTER_POINTS] {
+            for &(y, ny) in kept.set(h, s) {
                 let (y, ny) = (y.as_dvec3(), ny.as_dvec3());
                 for &(x, nx, w) in &from {
                     let d = y - x;
@@ -538,6 +535,22 @@ impl ClusterPoints {
             }
         }
         self.index[slot] as usize * CLUSTER_POINTS
+    }
+
+    /// Draws the points [`unit_power`] takes for node `id`: a cluster's of more than
+    /// [`EXACT_ROOTS`] roots (others are taken patch by patch).
+    pub fn draw(&mut self, h: &Hierarchy, id: NodeId) {
+        if few_roots(h, id).is_none() {
+            self.drawn(h, id);
+        }
+    }
+
+    /// The points of cluster `id`, drawn before.
+    fn set(&self, h: &Hierarchy, id: NodeId) -> &[(Vec3, Vec3)] {
+        let block = self.index[h.node(id).children as usize];
+        assert!(block != NO_SET, "the points of cluster {id} are not drawn");
+        let at = block as usize * CLUSTER_POINTS;
+        &self.points[at..at + CLUSTER_POINTS]
     }
 
     /// Bytes held.
@@ -1072,7 +1085,9 @@ mod tests {
         let w = -g.direction;
         let seen = projected_area(&h, corner, w, &axis_weights(w)) as f64;
         let plain = cluster_factor(&h, panel, corner, &g) * seen;
-        let kept = RefCell::new(ClusterPoints::new(h.clusters.len(), 1));
+        let mut kept = ClusterPoints::new(h.clusters.len(), 1);
+        kept.draw(&h, panel);
+        kept.draw(&h, corner);
         let quadrature = unit_power(&h, panel, corner, &kept) / rn.area as f64;
         // Measured: the points model +9.0 %, the quadrature -0.3 %.
         assert!(plain / exact - 1.0 > 0.05, "{plain} vs {exact}");

@@ -79,6 +79,7 @@ use crate::progress::{Progress, Stage};
 use crate::scene::Scene;
 use crate::visibility::Visibility;
 use glam::{DVec3, Vec3};
+use rayon::prelude::*;
 use std::cell::RefCell;
 use std::f64::consts::PI;
 use std::time::Instant;
@@ -869,7 +870,7 @@ impl<'a> Solver<'a> {
             })
             .collect();
         order.sort_unstable_by_key(|&k| pair(&links[k as usize]));
-        let mut keep = vec![true; links.len()];
+        let mut groups = Vec::new();
         let mut at = 0;
         while at < order.len() {
             let (a, b) = pair(&links[order[at] as usize]);
@@ -879,7 +880,23 @@ impl<'a> Solver<'a> {
             } else {
                 (a, b)
             };
-            let power = link::unit_power(&self.h, r, s, &self.cluster_points);
+            groups.push((at, end, r, s));
+            at = end;
+        }
+        // The quadratures are most of the cost, and independent once the points are drawn.
+        let powers: Vec<f64> = {
+            let mut points = self.cluster_points.borrow_mut();
+            for &(_, _, r, s) in &groups {
+                points.draw(&self.h, r);
+                points.draw(&self.h, s);
+            }
+            let (h, points) = (&self.h, &*points);
+            (groups.par_iter())
+                .map(|&(_, _, r, s)| link::unit_power(h, r, s, points))
+                .collect()
+        };
+        let mut keep = vec![true; links.len()];
+        for (&(at, end, _, _), &power) in groups.iter().zip(&powers) {
             for &k in &order[at..end] {
                 let l = &mut links[k as usize];
                 let g = link::point_coupling(&self.h, l.receiver, l.source);
@@ -896,7 +913,6 @@ impl<'a> Solver<'a> {
                     link::NO_MODEL
                 };
             }
-            at = end;
         }
         let mut k = 0;
         links.retain(|_| {
