@@ -269,9 +269,11 @@ mod tests {
         // Constant elements: the hierarchy, whose estimate grows with the polygons.
         let default = &info.presets[1];
         assert_eq!(default.method, Method::Hierarchical);
+        // The planned count: the element size closest to 2,000 elements.
+        assert!(default.elements.abs_diff(2000) < 40, "{default:?}");
         assert_eq!(
             default.bytes,
-            pipeline::estimate_hierarchical_bytes(&scene, 2000, 3e-3)
+            pipeline::estimate_hierarchical_bytes(&scene, default.elements, 3e-3)
         );
         assert_eq!(default.link_tolerance, Some(3e-3));
         let text = info.to_string();

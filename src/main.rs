@@ -106,8 +106,9 @@ struct Common {
     /// Target element edge length in metres [default: from the preset]
     #[arg(long)]
     element_size: Option<f64>,
-    /// Solver: auto (hierarchical for constant elements, Gauss-Seidel for higher-order
-    /// ones), hierarchical, jacobi, gauss-seidel, progressive, direct [default: auto]
+    /// Solver: auto (hierarchical for constant elements, and Gauss-Seidel again on a small
+    /// scene where that loses light; Gauss-Seidel for higher-order ones), hierarchical,
+    /// jacobi, gauss-seidel, progressive, direct [default: auto]
     #[arg(long)]
     solver: Option<solve::Method>,
     /// Relative residual at which the solver stops [default: 1e-6, hierarchical 1e-4]

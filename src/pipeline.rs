@@ -403,6 +403,8 @@ pub struct Report {
     pub solve: SolveReport,
     /// The light the solution lets escape, against what rays find leaving the scene.
     pub escape: EscapeCheck,
+    /// What the run chose on its own, for people (`auto` solving again densely).
+    pub notes: Vec<String>,
     /// Reconstruction.
     pub reconstruct: ReconstructReport,
     /// Estimated bytes of the solution: the form factor matrix (and factorization) of the
@@ -479,8 +481,24 @@ pub fn scene_triangles(scene: &Scene) -> Vec<[Vec3; 3]> {
         .collect()
 }
 
-/// Runs the method on a scene.
+/// Runs the method on a scene. With the solver `auto` on constant elements, a hierarchical
+/// solution that loses light (its [`EscapeCheck`] warns) is solved again with Gauss-Seidel
+/// on the dense matrix, where that has at most [`AUTO_DENSE_ELEMENTS`] elements and fits
+/// in memory, and kept where its own account is the better; the report's notes say so.
 pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
+    let out = run_checked(scene, settings, progress)?;
+    if let Some(w) = &out.report.escape.warning {
+        tracing::warn!("{w}");
+    }
+    for n in &out.report.notes {
+        tracing::info!("{n}");
+    }
+    Ok(out)
+}
+
+/// [`run`], before its warnings are logged.
+fn run_checked(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Output, Error> {
+    let auto_checks = settings.solver.method == Method::Auto;
     let method = settings.solver.method.resolve(settings.basis);
     let settings = &Settings {
         solver: SolverSettings {
@@ -509,13 +527,61 @@ pub fn run(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<Ou
                 settings.basis
             )));
         }
-        run_hierarchical(scene, settings, progress)
+        let out = run_hierarchical(scene, settings, progress)?;
+        let Some(lost) = out
+            .report
+            .escape
+            .warning
+            .as_ref()
+            .map(|_| out.report.escape.lost)
+        else {
+            return Ok(out);
+        };
+        // `auto` checks the hierarchy's answer: where it drops light that a dense matrix
+        // of the scene would keep, and the matrix is small, it solves again densely.
+        let (_, planned) = mesh::Domain::cut(scene).plan(settings.resolution)?;
+        let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
+        let dense = Method::GaussSeidel;
+        if auto_checks && planned <= AUTO_DENSE_ELEMENTS && estimate_bytes(planned, dense) <= limit
+        {
+            let settings = &Settings {
+                solver: SolverSettings {
+                    method: dense,
+                    ..settings.solver.clone()
+                },
+                ..settings.clone()
+            };
+            let mut again = run_dense(scene, settings, progress)?;
+            // The dense answer is taken only where its own account is the better.
+            if again.report.escape.lost.abs() >= lost.abs() {
+                let mut out = out;
+                out.report.notes.push(format!(
+                    "auto: the hierarchical solution lost {:.1} % of the light leaving the surfaces; {dense} on {} elements, tried, was no better ({:+.1} %)",
+                    100.0 * lost,
+                    again.report.mesh.elements,
+                    100.0 * again.report.escape.lost
+                ));
+                return Ok(out);
+            }
+            again.report.notes.push(format!(
+                "auto: the hierarchical solution lost {:.1} % of the light leaving the surfaces; solved again with {dense} on {} elements",
+                100.0 * lost,
+                again.report.mesh.elements
+            ));
+            return Ok(again);
+        }
+        Ok(out)
     } else if settings.basis != Basis::Constant {
         run_nodal(scene, settings, progress)
     } else {
         run_dense(scene, settings, progress)
     }
 }
+
+/// Most elements at which `auto` solves again with the dense method a scene whose
+/// hierarchical solution loses light ([`escape`]): a 64 MiB matrix, about as long again
+/// as the hierarchy on the zoo's curved enclosures at the default preset.
+pub const AUTO_DENSE_ELEMENTS: usize = 4096;
 
 /// The advice of a job with too many elements: `fit` is the most that fit.
 fn fewer_elements(fit: usize) -> String {
@@ -673,6 +739,7 @@ fn run_hierarchical(
         peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
         error_estimate: None,
         adaptive: Vec::new(),
+        notes: Vec::new(),
         seconds,
     };
     Ok(Output {
@@ -797,6 +864,7 @@ fn run_dense(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
         peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
         error_estimate: None,
         adaptive: Vec::new(),
+        notes: Vec::new(),
         seconds,
     };
     Ok(Output {
@@ -951,6 +1019,7 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
             peak_memory_bytes: memory::peak_bytes().unwrap_or(0),
             error_estimate,
             adaptive,
+            notes: Vec::new(),
             seconds,
         };
         return Ok(Output {
@@ -965,18 +1034,14 @@ fn run_nodal(scene: &Scene, settings: &Settings, progress: &Progress) -> Result<
     }
 }
 
-/// [`escape::check`] of a solution, its warning logged.
+/// [`escape::check`] of a solution.
 fn escape_check(
     lit: &LitMesh,
     solve: &SolveReport,
     visibility: &Visibility,
     seed: u64,
 ) -> EscapeCheck {
-    let check = escape::check(lit, &solve.energy, visibility, escape::RAYS, seed);
-    if let Some(w) = &check.warning {
-        tracing::warn!("{w}");
-    }
-    check
+    escape::check(lit, &solve.energy, visibility, escape::RAYS, seed)
 }
 
 /// A camera for scenes that bring none: it looks at the centre of the bounding box from the
@@ -1098,7 +1163,10 @@ impl Report {
             .warning
             .as_ref()
             .map_or(String::new(), |w| format!("\x20 WARNING       {w}\n"));
-        summary + &links + &estimate + &adaptive + &warning
+        let notes: String = (self.notes.iter())
+            .map(|n| format!("\x20 note          {n}\n"))
+            .collect();
+        summary + &links + &estimate + &adaptive + &warning + &notes
     }
 }
 

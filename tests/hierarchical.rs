@@ -154,6 +154,7 @@ fn refinement_makes_at_most_the_passes_allowed() {
     let scene = cornell_box();
     for (most, expected) in [(1, 1), (2, 2), (8, 3)] {
         let mut s = Settings::preset(Quality::Preview);
+        s.solver.method = Method::Hierarchical;
         s.hierarchy.link_tolerance = 3e-3;
         s.hierarchy.max_passes = most;
         let out = run(&scene, &s);

@@ -85,3 +85,29 @@ fn an_element_count_is_spent_on_the_walls_beside_a_mesh_of_small_triangles() {
         );
     }
 }
+
+#[test]
+fn auto_solves_again_densely_where_the_hierarchy_loses_light() {
+    // Inside a cone and a dome at rho 0.9 the hierarchical solution drops 3.8 and 1.2 %
+    // of the light leaving the surfaces (its links' factors, pushed to the leaves, sum
+    // short of one) and reads 22 and 8 % dark. `auto` sees the loss against the rays and
+    // solves again with Gauss-Seidel: measured RMS 0.30 and 0.26 %, nothing lost.
+    for shape in [Shape::ConeInside, Shape::DomeInside] {
+        let c = case(shape, 0, Reflectance::Uniform(0.9));
+        let out = run(&c.scene, &Settings::default());
+        let e = c.errors(&out.lit);
+        assert!(e.rms < 1e-2, "{shape:?}: {e:?}");
+        assert!(
+            out.report.escape.warning.is_none(),
+            "{:?}",
+            out.report.escape
+        );
+        assert_eq!(
+            out.report.solve.method,
+            Method::GaussSeidel,
+            "{:?}",
+            out.report.notes
+        );
+        assert_eq!(out.report.notes.len(), 1, "{:?}", out.report.notes);
+    }
+}

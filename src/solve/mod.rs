@@ -35,7 +35,8 @@ use std::time::Instant;
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     /// Hierarchical for constant elements, Gauss-Seidel for higher-order ones
-    /// ([`Method::resolve`]).
+    /// ([`Method::resolve`]); Gauss-Seidel again for a small scene whose hierarchical
+    /// solution loses light.
     Auto,
     /// Jacobi iteration: every element gathers from the previous iterate.
     Jacobi,
@@ -86,7 +87,9 @@ impl Method {
     /// dense solvers take. On the Cornell box the hierarchical solver is both the faster and
     /// the more accurate (0.97 % probe error in 2 s against the dense default's 1.5 % in
     /// 3.9 s, one thread); on the analytic plate cases the dense factors are closer, but both
-    /// are far within the cases' accuracy (0.010 % against 0.026 %).
+    /// are far within the cases' accuracy (0.010 % against 0.026 %). The pipeline checks
+    /// the hierarchical answer and may solve again densely
+    /// ([`crate::pipeline::AUTO_DENSE_ELEMENTS`]).
     pub fn resolve(self, basis: Basis) -> Method {
         match self {
             Method::Auto if basis == Basis::Constant => Method::Hierarchical,
