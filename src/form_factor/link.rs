@@ -538,7 +538,7 @@ impl ClusterPoints {
     }
 
     /// Draws the points [`unit_power`] takes for node `id`: a cluster's of more than
-    /// [`EXACT_ROOTS`] roots (others are taken patch by patch).
+    /// eight roots (others are taken patch by patch).
     pub fn draw(&mut self, h: &Hierarchy, id: NodeId) {
         if few_roots(h, id).is_none() {
             self.drawn(h, id);
