@@ -111,3 +111,25 @@ fn auto_solves_again_densely_where_the_hierarchy_loses_light() {
         assert_eq!(out.report.notes.len(), 1, "{:?}", out.report.notes);
     }
 }
+
+#[test]
+fn the_two_faces_of_a_sheet_do_not_see_each_other() {
+    // An irregular sheet across a room, each triangle once each way, back to back. A
+    // point of one face lies in the plane of its twin, where the kernel's contour sum is
+    // decided by rounding: it gave a factor of 1 to the twin for about half the elements,
+    // and the dense solution created light (4 % of what left the surfaces): here RMS 26 %,
+    // the worst vertex +160 %. Measured now at 300 elements on seed 0: RMS 0.16 % and
+    // 0.29 %, worst 1.0 % and 1.8 %, nothing lost or made.
+    let mut settings = Settings::default();
+    settings.solver.method = Method::GaussSeidel;
+    settings.resolution = Resolution::ElementCount(300);
+    settings.reconstruct.method = radiosity::reconstruct::Method::Average;
+    for rho in [0.5, 0.9] {
+        let c = case(Shape::Sheet, 0, Reflectance::Uniform(rho));
+        let out = run(&c.scene, &settings);
+        let e = c.errors(&out.lit);
+        assert!(e.rms < 5e-3 && e.max.abs() < 0.04, "rho {rho}: {e:?}");
+        let escape = &out.report.escape;
+        assert!(escape.lost.abs() < 2e-3, "{escape:?}");
+    }
+}

@@ -21,6 +21,10 @@ use std::f64::consts::PI;
 /// plus one per clipping plane).
 const MAX_CLIPPED: usize = 8;
 
+/// How far in front of a polygon's plane a point must be, relative to its coordinates, to
+/// be in front of it: a few units of single precision, which the geometry is in.
+const PLANE_ROUNDING: f64 = 4.0 * f32::EPSILON as f64;
+
 /// Cosine of 1 degree: sources within it of the receiver's facing send nothing.
 const PARALLEL_COS: f64 = 0.999_847_695;
 
@@ -30,8 +34,12 @@ const PARALLEL_COS: f64 = 0.999_847_695;
 /// Zero when `x` is behind or in the polygon's plane, or the polygon is below x's horizon.
 pub fn point_to_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> f64 {
     debug_assert!(polygon.len() < MAX_CLIPPED);
-    // Only the front side emits.
-    if (x - polygon[0]).dot(polygon_normal) <= 0.0 {
+    // Only the front side emits. In the plane means within the rounding of single
+    // precision geometry: a point of the other face of a two-sided surface (or of a
+    // polygon's twin, back to back) lies in it, and there the contour sum over a polygon
+    // all on x's horizon is decided by rounding (it gave 1, as if x saw a whole
+    // hemisphere of it).
+    if !in_front(x, polygon[0], polygon_normal) {
         return 0.0;
     }
     // A source facing the receiver's way within a degree lies in or below its horizon, up
@@ -189,11 +197,18 @@ pub fn point_to_far_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_norma
     sum / PI
 }
 
+/// Whether `x` is in front of the plane through `p` of normal `normal` by more than the
+/// rounding of single-precision coordinates ([`PLANE_ROUNDING`]).
+fn in_front(x: DVec3, p: DVec3, normal: DVec3) -> bool {
+    let in_plane = PLANE_ROUNDING * x.abs().max(p.abs()).max_element();
+    (x - p).dot(normal) > in_plane
+}
+
 /// Whether every part of `polygon` can be summed without clipping: x strictly in front of it,
 /// not facing its way, and the whole polygon above x's horizon. Then the factor to any piece
 /// of it is `|sum of edge_term| / (2 pi)`.
 pub fn needs_no_clipping(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> bool {
-    (x - polygon[0]).dot(polygon_normal) > 0.0
+    in_front(x, polygon[0], polygon_normal)
         && n.dot(polygon_normal) < PARALLEL_COS
         && polygon.iter().all(|p| n.dot(*p - x) >= 0.0)
 }
@@ -354,6 +369,23 @@ mod tests {
             point_to_polygon(DVec3::new(0.5, 0.5, 0.0), -DVec3::Z, &square, -DVec3::Z),
             0.0
         );
+    }
+
+    #[test]
+    fn a_point_in_a_polygons_plane_sees_none_of_it_whatever_the_rounding() {
+        // The centroid of a triangle of single-precision corners, seen from the twin that
+        // faces the other way (the other face of a two-sided surface): x lies in the
+        // twin's plane up to rounding, and the factor is 0, not the hemisphere's 1.
+        let mut rng = crate::form_factor::sample::Rng::for_pair(7, 0, 0);
+        let mut u = || (rng.next_f64() * 6.0 - 3.0) as f32 as f64;
+        for _ in 0..200 {
+            let t = [0, 1, 2].map(|_| DVec3::new(u(), u(), u()));
+            let n = (t[1] - t[0]).cross(t[2] - t[0]).normalize();
+            let c = ((t[0] + t[1] + t[2]) / 3.0).as_vec3().as_dvec3();
+            let twin = [t[0], t[2], t[1]];
+            assert_eq!(point_to_polygon(c, n, &twin, -n), 0.0, "{t:?}");
+            assert!(!needs_no_clipping(c, n, &twin, -n), "{t:?}");
+        }
     }
 
     #[test]
