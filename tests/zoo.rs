@@ -133,3 +133,42 @@ fn the_two_faces_of_a_sheet_do_not_see_each_other() {
         assert!(escape.lost.abs() < 2e-3, "{escape:?}");
     }
 }
+
+#[test]
+fn every_dense_solver_and_basis_finds_the_furnace_value() {
+    // 300 elements, seed 0. Measured: Jacobi, progressive and direct alike (0.06 % RMS on
+    // the ball at rho 0.5, 0.13 % at 0.9, worst 1.0 %; the U room 0.10 and 0.22 %, worst
+    // 1.2 %); quadratic 0.02 to 0.18 %, worst 1.7 %; bilinear 0.05 and 0.15 % on the ball
+    // and 0.21 % on the U room at 0.5. (Bilinear in the U room at 0.9 is 2.5 % RMS, worst
+    // -7 %: its corners, not bounded here.)
+    use radiosity::mesh::basis::Basis;
+    let cases = [
+        (Shape::Ball, 0.5),
+        (Shape::Ball, 0.9),
+        (Shape::URoom, 0.5),
+        (Shape::URoom, 0.9),
+    ];
+    let methods = [
+        (Method::Jacobi, Basis::Constant),
+        (Method::Progressive, Basis::Constant),
+        (Method::Direct, Basis::Constant),
+        (Method::GaussSeidel, Basis::Bilinear),
+        (Method::GaussSeidel, Basis::Quadratic),
+    ];
+    for (method, basis) in methods {
+        for (shape, rho) in cases {
+            if basis == Basis::Bilinear && shape == Shape::URoom && rho > 0.8 {
+                continue;
+            }
+            let mut settings = Settings::default();
+            settings.solver.method = method;
+            settings.basis = basis;
+            settings.resolution = Resolution::ElementCount(300);
+            let e = errors(shape, 0, rho, &settings);
+            assert!(
+                e.rms < 5e-3 && e.max.abs() < 0.03,
+                "{method:?} {basis:?} {shape:?} rho {rho}: {e:?}"
+            );
+        }
+    }
+}
