@@ -88,27 +88,44 @@ fn an_element_count_is_spent_on_the_walls_beside_a_mesh_of_small_triangles() {
 
 #[test]
 fn auto_solves_again_densely_where_the_hierarchy_loses_light() {
-    // Inside a cone and a dome at rho 0.9 the hierarchical solution drops 3.8 and 1.2 %
-    // of the light leaving the surfaces (its links' factors, pushed to the leaves, sum
-    // short of one) and reads 22 and 8 % dark. `auto` sees the loss against the rays and
-    // solves again with Gauss-Seidel: measured RMS 0.30 and 0.26 %, nothing lost.
-    for shape in [Shape::ConeInside, Shape::DomeInside] {
-        let c = case(shape, 0, Reflectance::Uniform(0.9));
-        let out = run(&c.scene, &Settings::default());
-        let e = c.errors(&out.lit);
-        assert!(e.rms < 1e-2, "{shape:?}: {e:?}");
-        assert!(
-            out.report.escape.warning.is_none(),
-            "{:?}",
-            out.report.escape
-        );
-        assert_eq!(
-            out.report.solve.method,
-            Method::GaussSeidel,
-            "{:?}",
-            out.report.notes
-        );
-        assert_eq!(out.report.notes.len(), 1, "{:?}", out.report.notes);
+    // Among the slivers at rho 0.9 the hierarchical solution drops 0.67 % of the light
+    // leaving the surfaces and reads 5.6 % dark. `auto` sees the loss against the rays
+    // and solves again with Gauss-Seidel: measured RMS 0.10 %, nothing lost.
+    let c = case(Shape::Slivers, 0, Reflectance::Uniform(0.9));
+    let out = run(&c.scene, &Settings::default());
+    let e = c.errors(&out.lit);
+    assert!(e.rms < 5e-3, "{e:?}");
+    assert!(
+        out.report.escape.warning.is_none(),
+        "{:?}",
+        out.report.escape
+    );
+    assert_eq!(
+        out.report.solve.method,
+        Method::GaussSeidel,
+        "{:?}",
+        out.report.notes
+    );
+    assert_eq!(out.report.notes.len(), 1, "{:?}", out.report.notes);
+}
+
+#[test]
+fn receivers_whose_links_err_together_are_split() {
+    // Hierarchical, seed 0, rho 0.9. Links each within the tolerance whose errors at one
+    // point of their receiver share a sign: judged one by one, inside the cone, the
+    // cylinder and the dome the leaves' factors summed to 0.97 and the solution read 22,
+    // 17 and 8 % dark (RMS), among the slivers 46 %. Judged together as well, measured:
+    // 1.5, 1.8, 1.4 and 5.6 %.
+    let mut settings = Settings::default();
+    settings.solver.method = Method::Hierarchical;
+    for (shape, rms) in [
+        (Shape::ConeInside, 0.03),
+        (Shape::CylinderInside, 0.03),
+        (Shape::DomeInside, 0.03),
+        (Shape::Slivers, 0.08),
+    ] {
+        let e = errors(shape, 0, 0.9, &settings);
+        assert!(e.rms < rms, "{shape:?}: {e:?}");
     }
 }
 

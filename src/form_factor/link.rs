@@ -169,6 +169,18 @@ pub fn patch_estimate(h: &Hierarchy, r: NodeId, s: NodeId) -> PatchEstimate {
     }
 }
 
+/// How far the factor toward patch `s` at each of receiver patch `r`'s rule points (its
+/// centroid, then its corners) departs from the factor of the rule: `F(x_k -> S) - F_RS`.
+pub fn point_deviations(h: &Hierarchy, r: NodeId, s: NodeId) -> ([f64; 5], usize) {
+    let (points, len) = receiver_points(h, r);
+    let mut values = [0.0; 5];
+    let factor = kernels(h, r, s, &points[..len], &mut values);
+    for v in &mut values[..len] {
+        *v -= factor;
+    }
+    (values, len)
+}
+
 /// Receiver points nearer a source's centre than this many of its radii see its radiosity's
 /// variation too closely for the kernel's gradient at the centre to carry it.
 pub const MOMENT_REACH: f64 = 1.0;

@@ -845,10 +845,110 @@ impl<'a> Solver<'a> {
         } else {
             links.into_iter().map(Candidate::Existing).collect()
         };
-        while let Some(c) = stack.pop() {
-            changes += self.consider(c, &mut stack, &mut out) as usize;
+        // Receivers found within the tolerance, by how many links they held then: links
+        // are only added to a receiver within a pass, so one that holds as many holds the
+        // same ones and need not be checked again.
+        let mut passed = vec![0u32; self.h.nodes.len()];
+        loop {
+            while let Some(c) = stack.pop() {
+                changes += self.consider(c, &mut stack, &mut out) as usize;
+            }
+            let split = self.split_accumulated(&mut out, &mut stack, &mut passed);
+            if split == 0 {
+                break;
+            }
+            changes += split;
         }
         (out, changes)
+    }
+
+    /// Splits the patch receivers whose links, each within the tolerance, err together
+    /// beyond it, moving their links onto the children (`stack`); returns how many
+    /// receivers were split. A link's error at a point of its receiver is its factor
+    /// there less its average, and at one point the links' errors often share a sign: a
+    /// receiver beside a fan of slivers holds a thousand links, each too small to split,
+    /// whose factors at one end of it sum to half again their average. The bound (the sum
+    /// of the links' spreads) spares most receivers the five kernels a link the signed
+    /// sum at the rule's points costs.
+    fn split_accumulated(
+        &mut self,
+        links: &mut Vec<Link>,
+        stack: &mut Vec<Candidate>,
+        passed: &mut Vec<u32>,
+    ) -> usize {
+        let patches =
+            |l: &Link| self.h.node(l.receiver).is_patch() && self.h.node(l.source).is_patch();
+        let mut order: Vec<u32> = (0..links.len() as u32)
+            .filter(|&k| patches(&links[k as usize]))
+            .collect();
+        order.sort_unstable_by_key(|&k| links[k as usize].receiver);
+        let mut moved = vec![false; links.len()];
+        let mut split = 0;
+        let mut at = 0;
+        while at < order.len() {
+            let r = links[order[at] as usize].receiver;
+            let end = at + order[at..].partition_point(|&k| links[k as usize].receiver == r);
+            let group = &order[at..end];
+            at = end;
+            if passed.get(r as usize) == Some(&(group.len() as u32))
+                || group.len() < 2
+                || !self.can_split(r)
+            {
+                continue;
+            }
+            if passed.len() < self.h.nodes.len() {
+                passed.resize(self.h.nodes.len(), 0);
+            }
+            passed[r as usize] = group.len() as u32;
+            let rho = self.rho(r);
+            let bound: f64 = (group.iter())
+                .map(|&k| {
+                    let l = &links[k as usize];
+                    rho * max3(self.b[l.source as usize])
+                        * (l.spread * l.visibility.max(0.0)) as f64
+                })
+                .sum();
+            if !self.too_large(bound, r) {
+                continue;
+            }
+            let mut sums = [[0.0f64; 3]; 5];
+            let mut len = 5;
+            for &k in group {
+                let l = &links[k as usize];
+                let (d, n) = link::point_deviations(&self.h, r, l.source);
+                len = n;
+                let (v, b) = (l.visibility.max(0.0) as f64, self.b[l.source as usize]);
+                for (sum, dk) in sums.iter_mut().zip(&d[..n]) {
+                    for c in 0..3 {
+                        sum[c] += v * dk * b[c];
+                    }
+                }
+            }
+            let worst = sums[..len]
+                .iter()
+                .map(|s| max3(*s).max(-s.iter().copied().fold(f64::INFINITY, f64::min)))
+                .fold(0.0, f64::max);
+            let area = self.h.node(r).area as f64;
+            if !self.too_large(rho * area * worst, r) {
+                continue;
+            }
+            passed[r as usize] = 0;
+            for &k in group {
+                let l = links[k as usize];
+                if self.split(r, l.source, true, stack) {
+                    moved[k as usize] = true;
+                }
+            }
+            split += 1;
+        }
+        if split > 0 {
+            let mut k = 0;
+            links.retain(|_| {
+                k += 1;
+                !moved[k - 1]
+            });
+        }
+        split
     }
 
     /// Gives every settled link with a cluster end the factor of
