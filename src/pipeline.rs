@@ -32,7 +32,7 @@ pub enum Quality {
     /// Quick look: coarse links (tolerance 1e-2), averaged vertices: 6.0 % in 0.35 s.
     Preview,
     /// Validated default: link tolerance 3e-3, a gathered display of 2,000 elements:
-    /// 0.99 % in 1.8 s.
+    /// 0.97 % in 2.1 s.
     Default,
     /// Finer: link tolerance 1.5e-3, 4,000 display elements: 0.71 % in 4.0 s.
     High,
