@@ -34,11 +34,7 @@ const PARALLEL_COS: f64 = 0.999_847_695;
 /// Zero when `x` is behind or in the polygon's plane, or the polygon is below x's horizon.
 pub fn point_to_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_normal: DVec3) -> f64 {
     debug_assert!(polygon.len() < MAX_CLIPPED);
-    // Only the front side emits. In the plane means within the rounding of single
-    // precision geometry: a point of the other face of a two-sided surface (or of a
-    // polygon's twin, back to back) lies in it, and there the contour sum over a polygon
-    // all on x's horizon is decided by rounding (it gave 1, as if x saw a whole
-    // hemisphere of it).
+    // Only the front side emits.
     if !in_front(x, polygon[0], polygon_normal) {
         return 0.0;
     }
@@ -198,10 +194,13 @@ pub fn point_to_far_polygon(x: DVec3, n: DVec3, polygon: &[DVec3], polygon_norma
 }
 
 /// Whether `x` is in front of the plane through `p` of normal `normal` by more than the
-/// rounding of single-precision coordinates ([`PLANE_ROUNDING`]).
+/// rounding of its single-precision coordinates ([`PLANE_ROUNDING`]). A point of one face
+/// of a two-sided surface lies in the plane of its twin, back to back, and of the
+/// neighbours of its twin where the surface barely bends; there the sign was rounding's,
+/// and the contour sum over a polygon all on x's horizon gave a factor of up to 1, as if x
+/// saw a whole hemisphere of the twin.
 fn in_front(x: DVec3, p: DVec3, normal: DVec3) -> bool {
-    let in_plane = PLANE_ROUNDING * x.abs().max(p.abs()).max_element();
-    (x - p).dot(normal) > in_plane
+    (x - p).dot(normal) > PLANE_ROUNDING * x.abs().max_element()
 }
 
 /// Whether every part of `polygon` can be summed without clipping: x strictly in front of it,
