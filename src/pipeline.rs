@@ -528,18 +528,14 @@ fn run_checked(scene: &Scene, settings: &Settings, progress: &Progress) -> Resul
             )));
         }
         let out = run_hierarchical(scene, settings, progress)?;
-        let Some(lost) = out
-            .report
-            .escape
-            .warning
-            .as_ref()
-            .map(|_| out.report.escape.lost)
-        else {
+        if out.report.escape.warning.is_none() {
             return Ok(out);
-        };
+        }
+        let lost = out.report.escape.lost;
         // `auto` checks the hierarchy's answer: where it drops light that a dense matrix
-        // of the scene would keep, and the matrix is small, it solves again densely.
-        let (_, planned) = mesh::Domain::cut(scene).plan(settings.resolution)?;
+        // of the scene would keep, and the matrix is small, it solves again densely. (The
+        // plan of the polygons whole: the dense run cuts the footprints out itself.)
+        let (_, planned) = mesh::Domain::whole(scene).plan(settings.resolution)?;
         let limit = settings.memory_limit.unwrap_or_else(memory::default_limit);
         let dense = Method::GaussSeidel;
         if auto_checks && planned <= AUTO_DENSE_ELEMENTS && estimate_bytes(planned, dense) <= limit

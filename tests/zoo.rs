@@ -23,6 +23,17 @@ fn errors(shape: Shape, seed: u64, rho: f64, settings: &Settings) -> ErrorStats 
     e
 }
 
+/// Gauss-Seidel on `elements` elements, displayed by `display` (the preset's otherwise).
+fn gauss_seidel(elements: usize, display: Option<radiosity::reconstruct::Method>) -> Settings {
+    let mut settings = Settings::default();
+    settings.solver.method = Method::GaussSeidel;
+    settings.resolution = Resolution::ElementCount(elements);
+    if let Some(m) = display {
+        settings.reconstruct.method = m;
+    }
+    settings
+}
+
 #[test]
 fn hierarchical_radiosity_finds_the_furnace_value_inside_a_tessellated_sphere() {
     // Seeds 1 and 2: 800 and 338 polygons. Measured RMS and worst vertex: 0.64 % and
@@ -43,9 +54,7 @@ fn hierarchical_radiosity_finds_the_furnace_value_inside_a_tessellated_sphere() 
 
 #[test]
 fn dense_radiosity_finds_the_furnace_value_on_curved_solids_slabs_concave_rooms_and_t_junctions() {
-    let mut settings = Settings::default();
-    settings.solver.method = Method::GaussSeidel;
-    settings.resolution = Resolution::ElementCount(600);
+    let settings = gauss_seidel(600, None);
     // Measured over seeds 0 and 1 at 600 elements, RMS at most 0.21 % and the worst vertex
     // 1.9 % (a ball at rho 0.9).
     for shape in [Shape::Ball, Shape::Slabs, Shape::URoom, Shape::TJunctions] {
@@ -69,10 +78,7 @@ fn an_element_count_is_spent_on_the_walls_beside_a_mesh_of_small_triangles() {
     // average and lost a tenth of the light leaving its surfaces. Measured now on seeds 0
     // and 1: mean -0.24 % and -0.10 %, none lost (0.01 %); the worst vertices (21 to 56 %)
     // are where the blob touches the floor.
-    let mut settings = Settings::default();
-    settings.solver.method = Method::GaussSeidel;
-    settings.resolution = Resolution::ElementCount(600);
-    settings.reconstruct.method = radiosity::reconstruct::Method::Average;
+    let settings = gauss_seidel(600, Some(radiosity::reconstruct::Method::Average));
     for seed in [0, 1] {
         let c = case(Shape::Blob, seed, Reflectance::Uniform(0.5));
         let out = run(&c.scene, &settings);
@@ -137,10 +143,7 @@ fn the_two_faces_of_a_sheet_do_not_see_each_other() {
     // and the dense solution created light (4 % of what left the surfaces): here RMS 26 %,
     // the worst vertex +160 %. Measured now at 300 elements on seed 0: RMS 0.16 % and
     // 0.29 %, worst 1.0 % and 1.8 %, nothing lost or made.
-    let mut settings = Settings::default();
-    settings.solver.method = Method::GaussSeidel;
-    settings.resolution = Resolution::ElementCount(300);
-    settings.reconstruct.method = radiosity::reconstruct::Method::Average;
+    let settings = gauss_seidel(300, Some(radiosity::reconstruct::Method::Average));
     for rho in [0.5, 0.9] {
         let c = case(Shape::Sheet, 0, Reflectance::Uniform(rho));
         let out = run(&c.scene, &settings);

@@ -924,9 +924,8 @@ impl<'a> Solver<'a> {
                     }
                 }
             }
-            let worst = sums[..len]
-                .iter()
-                .map(|s| max3(*s).max(-s.iter().copied().fold(f64::INFINITY, f64::min)))
+            let worst = (sums[..len].iter().flatten())
+                .map(|x| x.abs())
                 .fold(0.0, f64::max);
             let area = self.h.node(r).area as f64;
             if !self.too_large(rho * area * worst, r) {
