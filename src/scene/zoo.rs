@@ -29,6 +29,7 @@
 //! 1).
 
 use super::{Material, Scene, SceneBuilder};
+use crate::form_factor::kernel;
 use crate::form_factor::sample::Rng;
 use glam::{DVec3, Vec3};
 use std::f64::consts::{PI, TAU};
@@ -139,21 +140,34 @@ pub enum Reflectance {
 }
 
 /// The exact radiosity of a case.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Exact {
     /// The same everywhere it is seen, W/m^2.
     Uniform(f64),
-    /// Inside a sphere lit by its cap (`y` above `cap_from`, about the sphere's centre):
-    /// `off` off the cap and `on` on it, W/m^2.
+    /// Inside a sphere lit by its cap (`y` above `cap_from`, about the sphere's centre).
+    /// On a smooth sphere every point receives the same share `f` (the cap's share of the
+    /// area) of what the cap emits, and `off` off the cap and `on` on it, W/m^2. A
+    /// tessellated sphere departs from that beside the rim: a facet next to the cap sees
+    /// its neighbour at a grazing angle from every point, a factor of about a quarter of
+    /// the square of the angle between them, whatever the distance to the shared edge
+    /// (13 to 18 % more light a facet wide). So the light straight from the cap is taken
+    /// from the facets themselves, `E F(x -> cap)`, and only the reflected light from the
+    /// sphere's uniform share: `B(x) = E(x) + rho (E F(x -> cap) + rho f E / (1 - rho))`.
     Cap {
         /// Centre of the sphere.
         centre: Vec3,
         /// Height above the centre where the cap begins, m.
         cap_from: f32,
-        /// Radiosity off the cap.
+        /// Radiosity off the cap on a smooth sphere.
         off: f64,
-        /// Radiosity on the cap.
+        /// Radiosity on the cap on a smooth sphere.
         on: f64,
+        /// Reflectance, the same everywhere.
+        rho: f64,
+        /// The cap's share of the area, `f`.
+        share: f64,
+        /// The cap's faces and their unit normals, to take the light straight from them.
+        faces: Vec<(Vec<DVec3>, DVec3)>,
     },
 }
 
@@ -262,11 +276,23 @@ pub fn case(shape: Shape, seed: u64, reflectance: Reflectance) -> Case {
             });
             let (f, rho, e) = (cap_area / area, cap.unwrap_or(0.0), PI);
             let off = rho * f * e / (1.0 - rho);
+            let faces = scene
+                .polygons
+                .iter()
+                .filter(|p| on_cap(p))
+                .map(|p| {
+                    let vertices = p.vertices.iter().map(|v| v.as_dvec3()).collect();
+                    (vertices, p.normal().as_dvec3())
+                })
+                .collect();
             Exact::Cap {
                 centre: centre.as_vec3(),
                 cap_from: cap_from as f32,
                 off,
                 on: e + off,
+                rho,
+                share: f,
+                faces,
             }
         }
         None => Exact::Uniform(C),
@@ -281,21 +307,30 @@ pub fn case(shape: Shape, seed: u64, reflectance: Reflectance) -> Case {
 }
 
 impl Case {
-    /// The exact radiosity at `p`, W/m^2.
-    pub fn exact_at(&self, p: Vec3) -> f64 {
-        match self.exact {
-            Exact::Uniform(b) => b,
+    /// The exact radiosity at `p` on a surface facing `normal`, W/m^2.
+    pub fn exact_at(&self, p: Vec3, normal: Vec3) -> f64 {
+        match &self.exact {
+            Exact::Uniform(b) => *b,
             Exact::Cap {
                 centre,
                 cap_from,
                 off,
                 on,
+                rho,
+                share,
+                faces,
             } => {
-                if p.y - centre.y > cap_from {
-                    on
+                let (x, n) = (p.as_dvec3(), normal.as_dvec3());
+                let seen: f64 = faces
+                    .iter()
+                    .map(|(face, face_normal)| kernel::point_to_polygon(x, n, face, *face_normal))
+                    .sum();
+                let smooth = if p.y - centre.y > *cap_from {
+                    *on
                 } else {
-                    off
-                }
+                    *off
+                };
+                smooth + rho * (on - off) * (seen - share)
             }
         }
     }
@@ -335,7 +370,10 @@ impl Case {
                 continue;
             }
             let (sum, count) = inside[k];
-            let exact = self.exact_at(if count > 0 { sum / count as f32 } else { *p });
+            // A hair toward its triangles: the side of the rim they lie on, and the light
+            // a point of theirs receives next to the vertex.
+            let within = if count > 0 { sum / count as f32 } else { *p };
+            let exact = self.exact_at(*p + 1e-3 * (within - *p), *n);
             let error = b
                 .iter()
                 .map(|&c| (c as f64 - exact) / exact)
@@ -737,9 +775,9 @@ impl Zoo<'_> {
                     .partition(|f| f.iter().all(|p| p.y >= cap_from - 1e-9 * r));
                 self.add("cap", cap, true);
                 self.add("sphere", rest, true);
-                // Halfway between the cap's last ring and the next.
-                let next = r * (PI * (cap_rings as f64 + 0.5) / rings as f64).cos();
-                return Some((DVec3::ZERO, 0.5 * (cap_from + next)));
+                // The rim itself: every face lies on one side of it, and so does the
+                // centroid of every display triangle cut from a face, however small.
+                return Some((DVec3::ZERO, cap_from));
             }
         }
         None
@@ -1166,8 +1204,11 @@ mod tests {
             panic!("not a cap case")
         };
         assert!(off > 0.0 && (on - off - PI).abs() < 1e-12);
-        let top = c.scene.bounds().1;
-        assert_eq!(c.exact_at(Vec3::new(0.0, top.y, 0.0)), on);
-        assert_eq!(c.exact_at(Vec3::ZERO), off);
+        let pole = Vec3::new(0.0, c.scene.bounds().1.y, 0.0);
+        // Near the smooth sphere's values away from the rim.
+        let top = c.exact_at(pole, -Vec3::Y);
+        let bottom = c.exact_at(-pole, Vec3::Y);
+        assert!((top / on - 1.0).abs() < 0.01, "{top} against {on}");
+        assert!((bottom / off - 1.0).abs() < 0.01, "{bottom} against {off}");
     }
 }
