@@ -889,13 +889,16 @@ impl Zoo<'_> {
                 );
                 // Counter-clockwise seen from above (+y): x then -z... i runs along x, j along
                 // z, so a -> d -> c -> b.
-                if self.rng.next_f64() < 0.5 {
-                    faces.push(vec![a, d, c]);
-                    faces.push(vec![a, c, b]);
-                } else {
-                    faces.push(vec![a, d, b]);
-                    faces.push(vec![d, c, b]);
-                }
+                // Either diagonal at random, of those whose two triangles both face up:
+                // the jitter can make a cell concave, and the other diagonal then folds a
+                // triangle under its neighbour, closer to it than shadow rays are lifted.
+                let up = |t: [DVec3; 3]| (t[1] - t[0]).cross(t[2] - t[0]).y > 0.0;
+                let splits = [[[a, d, c], [a, c, b]], [[a, d, b], [d, c, b]]];
+                let valid = |k: usize| splits[k].iter().all(|&t| up(t));
+                let pick = usize::from(self.rng.next_f64() >= 0.5);
+                let k = if valid(pick) { pick } else { 1 - pick };
+                debug_assert!(valid(k), "a cell of the sheet folds over either way");
+                faces.extend(splits[k].iter().map(|t| t.to_vec()));
             }
         }
         faces
