@@ -17,8 +17,19 @@
 //! A solver says what it lets escape in its [`EnergyBalance`]: the light that leaves the
 //! surfaces and arrives at none of them. Where that share is larger than the rays' by more
 //! than their noise, the solution has dropped light that the geometry keeps (links or
-//! factors that fall short), and the run warns: its radiosity reads low by about
-//! `rho / (1 - rho)` times the share lost.
+//! factors that fall short). What the loss does to the radiosity grows with how often light
+//! is reflected before it leaves or is absorbed: with a share `l` of the leaving light lost
+//! at every bounce, the leaving power `L = E / (1 - rho (1 - s - l))` of emitted power `E`
+//! reads low by
+//!
+//! ```text
+//! dL / L = l rho / (1 - rho (1 - s)) = l (L - E) / (E (1 - s)),
+//! ```
+//!
+//! the solution's own reflected-to-emitted ratio over the share kept: `l` at `rho = 0.5`
+//! in a closed scene, nine times `l` at `rho = 0.9`. The run warns where the share lost,
+//! beyond the rays' noise, makes the escape figure wrong by more than [`TOLERATED`] or the
+//! radiosity low by more than [`TOLERATED_BIAS`].
 
 use super::EnergyBalance;
 use crate::form_factor::sample::{self, Rng};
@@ -35,6 +46,11 @@ pub const RAYS: usize = 1 << 14;
 /// scenes is a few tenths of a percent.
 pub const TOLERATED: f64 = 5e-3;
 
+/// How low the loss may make the radiosity, relatively, before the run warns: the closed
+/// generated rooms lose 0.4 % of their leaving light (`room-10k`), 0.7 % of their radiosity,
+/// while a closed cylinder of reflectance 0.9 that loses 0.3 % reads 1.3 % low.
+pub const TOLERATED_BIAS: f64 = 1e-2;
+
 /// The solution's escaped light against the geometry's.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct EscapeCheck {
@@ -50,8 +66,11 @@ pub struct EscapeCheck {
     /// Share of the leaving light that the solution loses, `solution - rays` (negative
     /// where it lets out less than the rays find).
     pub lost: f64,
+    /// How much lower the radiosity reads for the share lost beyond four standard errors,
+    /// relatively (see the module documentation); 0 where nothing is lost beyond them.
+    pub bias: f64,
     /// Why the run is not to be trusted, when it loses more than [`TOLERATED`] beyond the
-    /// noise.
+    /// noise, or so much that its radiosity reads more than [`TOLERATED_BIAS`] low.
     pub warning: Option<String>,
 }
 
@@ -109,16 +128,24 @@ pub fn check(
     // The binomial error, kept above zero where no ray or every ray escaped.
     let noise = ((p * (1.0 - p)).max(1.0 / cast as f64) / cast as f64).sqrt();
     let lost = solution - p;
-    let warning = (lost > 4.0 * noise + TOLERATED).then(|| {
+    let beyond = (lost - 4.0 * noise).max(0.0);
+    let emitted: f64 = energy.emitted.iter().sum();
+    let bounces = if emitted > 0.0 {
+        (leaving - emitted).max(0.0) / emitted / (1.0 - p).max(1e-3)
+    } else {
+        0.0
+    };
+    let bias = beyond * bounces;
+    let warning = (beyond > TOLERATED || bias > TOLERATED_BIAS).then(|| {
         format!(
             "the solution loses {:.1} % of the light leaving the surfaces: it lets {:.1} % escape, \
-             where rays find {:.1} ± {:.1} % leaving the scene; its radiosity reads low, \
-             by about rho / (1 - rho) times the loss (raise --quality, or choose \
-             --solver gauss-seidel for a small scene)",
+             where rays find {:.1} ± {:.1} % leaving the scene; its radiosity reads about \
+             {:.1} % low (raise --quality, or choose --solver gauss-seidel for a small scene)",
             100.0 * lost,
             100.0 * solution,
             100.0 * p,
-            100.0 * noise
+            100.0 * noise,
+            100.0 * bias
         )
     });
     EscapeCheck {
@@ -127,6 +154,7 @@ pub fn check(
         noise,
         cast,
         lost,
+        bias,
         warning,
     }
 }
