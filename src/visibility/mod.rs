@@ -38,13 +38,14 @@
 //!
 //! # Backends
 //!
-//! [`Backend::Embree`] is Intel Embree 3 through the `embree3` crate (the default `embree`
-//! feature; Debian: `libembree-dev`), about twice as fast as the pure-Rust fallback
-//! [`Backend::Bvh`], a binned-SAH 4-wide bounding volume hierarchy with the watertight
-//! ray/triangle test of Woop, Benthin and Wald, "Watertight Ray/Triangle Intersection",
-//! JCGT 2(1), 2013. (Single thread, 100,000 triangles: see [`benchmark`] for the measurement.)
-//! [`Backend::Auto`] picks Embree when it is compiled in. [`Visibility::name`] says which one
-//! ran, for reports.
+//! [`Backend::Embree`] is Intel Embree 3 or 4, opened at run time where it is installed
+//! (see [`embree`]: nothing is linked, so building and starting need no library; Debian:
+//! `libembree3-3`), about twice as fast as the pure-Rust fallback [`Backend::Bvh`], a
+//! binned-SAH 4-wide bounding volume hierarchy with the watertight ray/triangle test of Woop,
+//! Benthin and Wald, "Watertight Ray/Triangle Intersection", JCGT 2(1), 2013. (Single thread,
+//! 100,000 triangles: see [`benchmark`] for the measurement.) [`Backend::Auto`] picks Embree
+//! when the library loads and the BVH otherwise; `RADIOSITY_EMBREE=off` forces the BVH.
+//! [`Visibility::name`] says which one ran and why, for reports.
 //!
 //! # Shafts
 //!
@@ -61,8 +62,7 @@
 //! pass, per thread, and sum.
 
 mod bvh;
-#[cfg(feature = "embree")]
-mod embree;
+pub mod embree;
 pub mod shaft;
 
 use std::fmt;
@@ -77,10 +77,10 @@ use glam::Vec3;
 )]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
-    /// Embree when it is compiled in (the `embree` feature), otherwise the pure-Rust BVH.
+    /// Embree when its library loads (see [`embree::runtime`]), otherwise the pure-Rust BVH.
     #[default]
     Auto,
-    /// Intel Embree 3 (`rtcOccluded1`); needs the `embree` feature and `libembree3`.
+    /// Intel Embree 3 or 4 (`rtcOccluded1`), opened at run time; an error where it is missing.
     Embree,
     /// The crate's own binned-SAH BVH: always available, about half Embree's speed.
     Bvh,
@@ -90,9 +90,9 @@ impl Backend {
     /// Every backend, in the order they are listed in help texts.
     pub const ALL: [Backend; 3] = [Backend::Auto, Backend::Embree, Backend::Bvh];
 
-    /// Whether this build includes the Embree backend (the `embree` feature).
-    pub const fn embree_available() -> bool {
-        cfg!(feature = "embree")
+    /// Whether the Embree library loads here (see [`embree::runtime`]).
+    pub fn embree_available() -> bool {
+        embree::runtime().is_ok()
     }
 
     /// The lowercase name used on the command line and in settings files.
@@ -104,16 +104,36 @@ impl Backend {
         }
     }
 
-    /// The concrete backend this choice means in this build: `Auto` becomes `Embree` or
-    /// `Bvh`; asking for `Embree` in a build without it is an error.
+    /// The concrete backend this choice means here: `Auto` becomes `Embree` where the
+    /// library loads (see [`embree::runtime`]) and `Bvh` elsewhere; asking for `Embree`
+    /// where it does not load is an error.
     pub fn resolve(self) -> Result<Backend, VisibilityError> {
-        match self {
-            Backend::Auto if Self::embree_available() => Ok(Backend::Embree),
-            Backend::Auto => Ok(Backend::Bvh),
-            Backend::Embree if !Self::embree_available() => Err(VisibilityError::EmbreeUnavailable),
-            concrete => Ok(concrete),
+        self.choose(embree::runtime()).map(|choice| match choice {
+            Choice::Embree(_) => Backend::Embree,
+            Choice::Bvh(_) => Backend::Bvh,
+        })
+    }
+
+    /// What this choice comes to given the outcome of looking for Embree.
+    fn choose(
+        self,
+        embree: &Result<&'static embree::Library, embree::Unavailable>,
+    ) -> Result<Choice, VisibilityError> {
+        match (self, embree) {
+            (Backend::Bvh, _) => Ok(Choice::Bvh("requested".to_owned())),
+            (Backend::Auto | Backend::Embree, Ok(library)) => Ok(Choice::Embree(library)),
+            (Backend::Auto, Err(why)) => Ok(Choice::Bvh(why.reason.clone())),
+            (Backend::Embree, Err(why)) => Err(VisibilityError::EmbreeUnavailable {
+                reason: why.reason.clone(),
+            }),
         }
     }
+}
+
+/// A concrete backend and, for the BVH, why it was chosen.
+enum Choice {
+    Embree(&'static embree::Library),
+    Bvh(String),
 }
 
 impl fmt::Display for Backend {
@@ -146,13 +166,17 @@ pub struct ParseBackendError {
 /// Why a [`Visibility`] could not be built.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum VisibilityError {
-    /// The Embree backend was requested but this build does not include it.
+    /// The Embree backend was requested but its library does not load.
     #[error(
-        "the Embree visibility backend is not compiled into this build: install Embree 3 \
-         (Debian: apt-get install libembree-dev) and build with the `embree` feature \
-         (on by default), or choose the `bvh` backend"
+        "the Embree visibility backend was requested but {reason}: install Embree 4 or 3 \
+         (Debian and Ubuntu: apt-get install libembree3-3; elsewhere Intel's release from \
+         github.com/RenderKit/embree), set RADIOSITY_EMBREE to the library file, or choose \
+         the `bvh` backend"
     )]
-    EmbreeUnavailable,
+    EmbreeUnavailable {
+        /// What was searched or set and what went wrong ([`embree::Unavailable`]).
+        reason: String,
+    },
     /// A triangle has a NaN or infinite vertex coordinate.
     #[error("triangle {index} has a non-finite vertex coordinate: {vertices:?}")]
     NonFiniteTriangle {
@@ -194,36 +218,51 @@ pub struct Visibility {
     /// The pure-Rust tree: it answers the shaft queries whatever the backend, and the rays
     /// where the backend is [`Backend::Bvh`].
     tree: bvh::Bvh,
+    /// [`Visibility::name`].
+    name: String,
     triangle_count: usize,
     build_time: Duration,
 }
 
 enum Inner {
-    #[cfg(feature = "embree")]
     Embree(embree::EmbreeScene),
     Bvh,
 }
 
 impl Visibility {
-    /// Builds the query structure over `triangles` (vertices in metres) with `backend`.
+    /// Builds the query structure over `triangles` (vertices in metres) with `backend`,
+    /// Embree being the library [`embree::runtime`] opens.
     ///
     /// Fails when a triangle has a non-finite coordinate, when there are more than
-    /// [`MAX_TRIANGLES`], when Embree is requested but not compiled in, or when Embree itself
+    /// [`MAX_TRIANGLES`], when Embree is requested but does not load, or when Embree itself
     /// fails. An empty slice is fine: nothing is ever occluded.
     pub fn new(triangles: &[[Vec3; 3]], backend: Backend) -> Result<Visibility, VisibilityError> {
+        Visibility::with_embree(triangles, backend, embree::runtime())
+    }
+
+    /// [`Visibility::new`] with the outcome of looking for Embree given, e.g. by
+    /// [`embree::load`] with a [`embree::Setting`] of the caller's.
+    pub fn with_embree(
+        triangles: &[[Vec3; 3]],
+        backend: Backend,
+        embree: &Result<&'static embree::Library, embree::Unavailable>,
+    ) -> Result<Visibility, VisibilityError> {
         let start = Instant::now();
-        let backend = backend.resolve()?;
+        let choice = backend.choose(embree)?;
         validate(triangles)?;
-        let inner = match backend {
-            #[cfg(feature = "embree")]
-            Backend::Embree => Inner::Embree(embree::EmbreeScene::new(triangles)?),
-            _ => Inner::Bvh,
+        let (inner, name) = match choice {
+            Choice::Embree(library) => (
+                Inner::Embree(embree::EmbreeScene::new(library, triangles)?),
+                library.name(),
+            ),
+            Choice::Bvh(why) => (Inner::Bvh, format!("bvh (pure Rust): {why}")),
         };
         let tree = bvh::Bvh::new(triangles);
         let build_time = start.elapsed();
         let visibility = Visibility {
             inner,
             tree,
+            name,
             triangle_count: triangles.len(),
             build_time,
         };
@@ -239,19 +278,17 @@ impl Visibility {
     /// The backend in use: [`Backend::Embree`] or [`Backend::Bvh`], never `Auto`.
     pub fn backend(&self) -> Backend {
         match self.inner {
-            #[cfg(feature = "embree")]
             Inner::Embree(_) => Backend::Embree,
             Inner::Bvh => Backend::Bvh,
         }
     }
 
-    /// A human-readable name of the backend for reports: `"embree 3"` or `"bvh (pure Rust)"`.
-    pub fn name(&self) -> &'static str {
-        match self.inner {
-            #[cfg(feature = "embree")]
-            Inner::Embree(_) => "embree 3",
-            Inner::Bvh => "bvh (pure Rust)",
-        }
+    /// Which backend answers and why, for reports: `embree VERSION (FILE)`, e.g.
+    /// `embree 3.13.5 (libembree3.so.3)`, or `bvh (pure Rust): REASON`, the reason being
+    /// `requested` or why Embree is not in use (`RADIOSITY_EMBREE=off`,
+    /// `Embree not found (tried ...)`).
+    pub fn name(&self) -> &str {
+        &self.name
     }
 
     /// Number of triangles the structure was built over.
@@ -277,7 +314,6 @@ impl Visibility {
             return false;
         }
         match &self.inner {
-            #[cfg(feature = "embree")]
             Inner::Embree(scene) => scene.occluded(from, direction),
             Inner::Bvh => self.tree.occluded(from, direction),
         }
@@ -398,7 +434,7 @@ pub struct BenchmarkReport {
     /// The backend measured.
     pub backend: Backend,
     /// Its [`Visibility::name`].
-    pub name: &'static str,
+    pub name: String,
     /// The scene.
     pub scene: BenchmarkScene,
     /// Where the segments ended.
@@ -447,11 +483,11 @@ pub fn benchmark(settings: &BenchmarkSettings) -> Result<Vec<BenchmarkReport>, V
         // Build and trace `repeats` times and keep the best of each (least disturbed run).
         let mut build_seconds = f64::INFINITY;
         let mut trace_seconds = f64::INFINITY;
-        let mut name = "";
+        let mut name = String::new();
         for _ in 0..repeats {
             let visibility = Visibility::new(&triangles, backend)?;
             build_seconds = build_seconds.min(visibility.build_time().as_secs_f64());
-            name = visibility.name();
+            name = visibility.name().to_owned();
             let start = Instant::now();
             visibility.occluded_many(&segments, &mut out);
             trace_seconds = trace_seconds.min(start.elapsed().as_secs_f64());
@@ -605,12 +641,23 @@ impl Pcg32 {
 mod tests {
     use super::*;
 
-    /// Every backend compiled into this build.
+    /// Every backend available here: the BVH, and Embree where its library loads.
     fn backends() -> Vec<Backend> {
-        [Backend::Embree, Backend::Bvh]
-            .into_iter()
-            .filter(|backend| backend.resolve().is_ok())
-            .collect()
+        match embree::runtime() {
+            Ok(_) => vec![Backend::Embree, Backend::Bvh],
+            Err(why) => {
+                println!("testing the BVH only: {why}");
+                vec![Backend::Bvh]
+            }
+        }
+    }
+
+    /// Whether Embree loads here; if not, says that `test` is skipped and why.
+    fn embree_or_skip(test: &str) -> bool {
+        let available = embree::runtime().as_ref().map_err(|why| {
+            println!("skipping {test}: {why}");
+        });
+        available.is_ok()
     }
 
     /// One unit triangle in the plane z = 0, counter-clockwise seen from +z.
@@ -659,13 +706,44 @@ mod tests {
         assert!(!auto.name().is_empty());
     }
 
-    #[cfg(not(feature = "embree"))]
     #[test]
-    fn embree_without_the_feature_is_a_clear_error() {
-        let error = Visibility::new(&[unit_triangle()], Backend::Embree).expect_err("no embree");
-        assert_eq!(error, VisibilityError::EmbreeUnavailable);
+    fn embree_off_gives_the_bvh_and_says_why() {
+        let off = embree::load(&embree::Setting::Off);
+        let auto = Visibility::with_embree(&[unit_triangle()], Backend::Auto, &off).expect("build");
+        assert_eq!(auto.backend(), Backend::Bvh);
+        assert_eq!(auto.name(), "bvh (pure Rust): RADIOSITY_EMBREE=off");
+        let bvh = Visibility::with_embree(&[unit_triangle()], Backend::Bvh, &off).expect("build");
+        assert_eq!(bvh.name(), "bvh (pure Rust): requested");
+        let error = Visibility::with_embree(&[unit_triangle()], Backend::Embree, &off)
+            .expect_err("embree is off");
+        assert!(
+            error.to_string().contains("RADIOSITY_EMBREE=off"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn embree_requested_from_a_bogus_path_is_a_clear_error() {
+        let bogus = embree::load(&embree::Setting::File("/no/such/libembree4.so.4".into()));
+        let error = Visibility::with_embree(&[unit_triangle()], Backend::Embree, &bogus)
+            .expect_err("no such library");
+        assert!(
+            matches!(&error, VisibilityError::EmbreeUnavailable { reason }
+                if reason.starts_with("RADIOSITY_EMBREE=/no/such/libembree4.so.4: ")),
+            "{error:?}"
+        );
         let message = error.to_string();
-        assert!(message.contains("libembree-dev") && message.contains("`embree` feature"));
+        for words in ["requested", "apt-get install libembree3-3", "`bvh` backend"] {
+            assert!(message.contains(words), "{message}");
+        }
+        // Auto falls back, naming the file that did not load.
+        let auto = Visibility::with_embree(&[unit_triangle()], Backend::Auto, &bogus).expect("bvh");
+        assert_eq!(auto.backend(), Backend::Bvh);
+        assert!(
+            auto.name().contains("/no/such/libembree4.so.4"),
+            "{}",
+            auto.name()
+        );
     }
 
     #[test]
@@ -855,9 +933,11 @@ mod tests {
         }
     }
 
-    #[cfg(feature = "embree")]
     #[test]
     fn embree_and_bvh_agree_in_a_room() {
+        if !embree_or_skip("embree_and_bvh_agree_in_a_room") {
+            return;
+        }
         // Gridded walls and tilted blocks (shared edges everywhere) with segments between
         // offset surface points, the way form factors cast them.
         let triangles = room(8000);
@@ -874,9 +954,11 @@ mod tests {
         assert!((5_000..45_000).contains(&occluded), "{occluded}");
     }
 
-    #[cfg(feature = "embree")]
     #[test]
     fn embree_and_bvh_agree_on_random_scenes() {
+        if !embree_or_skip("embree_and_bvh_agree_on_random_scenes") {
+            return;
+        }
         let mut disagreements = 0;
         let mut occluded = 0;
         let mut total = 0;
