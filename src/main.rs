@@ -145,7 +145,8 @@ struct Common {
     /// that hold 80 % of the estimated error and solve again; at most 8 [default: 0]
     #[arg(long)]
     adapt: Option<usize>,
-    /// Ray-casting backend: auto, embree, bvh [default: auto]
+    /// Ray-casting backend: auto (Embree where its library loads, else bvh), embree, bvh;
+    /// RADIOSITY_EMBREE=PATH loads that Embree library, =off none [default: auto]
     #[arg(long)]
     backend: Option<Backend>,
     /// Memory limit, e.g. 2GiB or 500MiB [default: 80% of available memory]

@@ -15,8 +15,9 @@
 //! - **The interface**: the dozen functions used are declared here by hand from the official
 //!   headers (`embree3/rtcore_*.h`, `embree4/rtcore_*.h`), resolved once when the library is
 //!   opened and kept as plain function pointers, so a query costs one indirect call, as a
-//!   linked call through the PLT does. The two versions differ only in `rtcOccluded1`
-//!   ([`Occluded`]); the device's version property says which one the library speaks.
+//!   linked call through the PLT does. In what is used here the two versions differ only in
+//!   `rtcOccluded1`: Embree 3 takes an intersect context before the ray, Embree 4 optional
+//!   arguments after it; the device's version property says which one the library speaks.
 //! - **One device per process**, made when the library is opened (Embree's advice: a device
 //!   owns the thread pool) and never released; the library is never unloaded either, since
 //!   its worker threads would outlive its code.
