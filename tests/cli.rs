@@ -28,8 +28,14 @@ impl Run {
     }
 
     fn radiosity(&self, args: &[&str]) -> Output {
+        self.radiosity_with(&[], args)
+    }
+
+    /// Runs with the environment variables `env` set.
+    fn radiosity_with(&self, env: &[(&str, &str)], args: &[&str]) -> Output {
         Command::new(env!("CARGO_BIN_EXE_radiosity"))
             .args(args)
+            .envs(env.iter().copied())
             .current_dir(self.dir.path())
             .output()
             .unwrap()
@@ -124,6 +130,36 @@ fn default_render_needs_no_arguments() {
     ] {
         assert!(stderr.contains(word), "summary lacks '{word}':\n{stderr}");
     }
+}
+
+#[test]
+fn the_report_says_which_ray_caster_ran_and_why() {
+    let run = Run::new();
+    let off = [("RADIOSITY_EMBREE", "off")];
+    let out = run.radiosity_with(&off, &args(&["solve", "-o", "box.ply"], &["--json"]));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let name = "bvh (pure Rust): RADIOSITY_EMBREE=off";
+    assert_eq!(report["report"]["visibility_backend"], name);
+    let out = run.radiosity_with(&off, &args(&["solve", "-o", "box.ply"], &[]));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(name),
+        "the summary lacks {name:?}:\n{stderr}"
+    );
+    // Embree asked for where it cannot load: an error naming what was tried.
+    let bogus = [("RADIOSITY_EMBREE", "/no/such/libembree4.so.4")];
+    let out = run.radiosity_with(
+        &bogus,
+        &args(&["solve", "-o", "bogus.ply"], &["--backend", "embree"]),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    for words in ["/no/such/libembree4.so.4", "apt-get install"] {
+        assert!(stderr.contains(words), "{stderr}");
+    }
+    assert!(!run.path("bogus.ply").exists());
 }
 
 #[test]
