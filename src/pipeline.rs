@@ -393,7 +393,8 @@ pub struct Report {
     pub input: crate::scene::SceneReport,
     /// Meshing.
     pub mesh: MeshReport,
-    /// Ray-casting backend that ran.
+    /// Ray-casting backend that ran and why ([`Visibility::name`]), e.g.
+    /// `embree 3.13.5 (libembree3.so.3)` or `bvh (pure Rust): RADIOSITY_EMBREE=off`.
     pub visibility_backend: String,
     /// Form factors (dense solvers).
     pub form_factors: FormFactorReport,
