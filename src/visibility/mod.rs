@@ -108,24 +108,27 @@ impl Backend {
     /// library loads (see [`embree::runtime`]) and `Bvh` elsewhere; asking for `Embree`
     /// where it does not load is an error.
     pub fn resolve(self) -> Result<Backend, VisibilityError> {
-        self.choose(embree::runtime()).map(|choice| match choice {
+        self.choose(embree::runtime).map(|choice| match choice {
             Choice::Embree(_) => Backend::Embree,
             Choice::Bvh(_) => Backend::Bvh,
         })
     }
 
-    /// What this choice comes to given the outcome of looking for Embree.
-    fn choose(
+    /// What this choice comes to given the outcome of looking for Embree, which is asked
+    /// for only when it matters (opening the library makes a device and its threads).
+    fn choose<'a>(
         self,
-        embree: &Result<&'static embree::Library, embree::Unavailable>,
+        embree: impl FnOnce() -> &'a Result<&'static embree::Library, embree::Unavailable>,
     ) -> Result<Choice, VisibilityError> {
-        match (self, embree) {
-            (Backend::Bvh, _) => Ok(Choice::Bvh("requested".to_owned())),
-            (Backend::Auto | Backend::Embree, Ok(library)) => Ok(Choice::Embree(library)),
-            (Backend::Auto, Err(why)) => Ok(Choice::Bvh(why.reason.clone())),
+        if self == Backend::Bvh {
+            return Ok(Choice::Bvh("requested".to_owned()));
+        }
+        match (self, embree()) {
+            (_, Ok(library)) => Ok(Choice::Embree(library)),
             (Backend::Embree, Err(why)) => Err(VisibilityError::EmbreeUnavailable {
                 reason: why.reason.clone(),
             }),
+            (_, Err(why)) => Ok(Choice::Bvh(why.reason.clone())),
         }
     }
 }
@@ -237,7 +240,7 @@ impl Visibility {
     /// [`MAX_TRIANGLES`], when Embree is requested but does not load, or when Embree itself
     /// fails. An empty slice is fine: nothing is ever occluded.
     pub fn new(triangles: &[[Vec3; 3]], backend: Backend) -> Result<Visibility, VisibilityError> {
-        Visibility::with_embree(triangles, backend, embree::runtime())
+        Visibility::build(triangles, backend, embree::runtime)
     }
 
     /// [`Visibility::new`] with the outcome of looking for Embree given, e.g. by
@@ -246,6 +249,14 @@ impl Visibility {
         triangles: &[[Vec3; 3]],
         backend: Backend,
         embree: &Result<&'static embree::Library, embree::Unavailable>,
+    ) -> Result<Visibility, VisibilityError> {
+        Visibility::build(triangles, backend, || embree)
+    }
+
+    fn build<'a>(
+        triangles: &[[Vec3; 3]],
+        backend: Backend,
+        embree: impl FnOnce() -> &'a Result<&'static embree::Library, embree::Unavailable>,
     ) -> Result<Visibility, VisibilityError> {
         let start = Instant::now();
         let choice = backend.choose(embree)?;
