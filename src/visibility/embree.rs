@@ -340,11 +340,12 @@ pub fn load(setting: &Setting) -> Result<&'static Library, Unavailable> {
                     Err(error) => failures.push(format!("{name}: {error}")),
                 }
             }
-            let mut reason = format!("Embree not found (tried {})", CANDIDATES.join(", "));
-            if !failures.is_empty() {
-                reason = format!("{reason}; {}", failures.join("; "));
-            }
-            Err(Unavailable::new(reason))
+            let tried = CANDIDATES.join(", ");
+            Err(Unavailable::new(if failures.is_empty() {
+                format!("Embree not found (tried {tried})")
+            } else {
+                format!("no usable Embree (tried {tried}): {}", failures.join("; "))
+            }))
         }
     }
 }
