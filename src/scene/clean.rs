@@ -149,26 +149,12 @@ pub(super) fn split(face: &Cleaned, tol: f64) -> Result<Split, String> {
         if planar {
             return Ok(Split::Convex);
         }
-        // Fanned from its least vertex (by x, then y, then z), not its first: the face's
-        // back-to-back twin (a two-sided surface, the same vertices the other way round)
-        // then splits into the same triangles. Split along different diagonals, the two
-        // cross each other, and where the back lies in front of the face, a point of it
-        // sees the face's twin fill its hemisphere.
-        let least = (0..n)
-            .min_by(|&i, &j| {
-                v[i].to_array()
-                    .partial_cmp(&v[j].to_array())
-                    .expect("finite")
-            })
-            .unwrap_or(0);
-        let at = |k: usize| (least + k) % n;
         let fan = (1..n - 1)
             .filter(|&k| {
-                let (o, a, b) = (v[at(0)], v[at(k)], v[at(k + 1)]);
-                let longest = (a - o).length().max((b - o).length());
-                (a - o).cross(b - o).length() > tol * longest
+                let longest = (v[k] - v[0]).length().max((v[k + 1] - v[0]).length());
+                (v[k] - v[0]).cross(v[k + 1] - v[0]).length() > tol * longest
             })
-            .map(|k| vec![as_vec3(at(0)), as_vec3(at(k)), as_vec3(at(k + 1))])
+            .map(|k| vec![as_vec3(0), as_vec3(k), as_vec3(k + 1)])
             .collect();
         return Ok(Split::Fan(fan));
     }

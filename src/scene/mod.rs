@@ -619,58 +619,6 @@ mod tests {
         assert_eq!(s.polygons[0].surface, s.polygons[1].surface);
     }
 
-    #[test]
-    fn a_warped_face_and_its_twin_split_into_the_same_triangles() {
-        // A two-sided warped quad: the face and its back, the same vertices reversed, from
-        // every starting vertex.
-        let quad = [
-            Vec3::new(0.3, 0.0, 0.0),
-            Vec3::new(1.0, 0.1, 0.0),
-            Vec3::new(1.1, 0.0, 1.0),
-            Vec3::new(0.0, 0.2, 0.9),
-        ];
-        let triangles = |front: bool, start: usize| {
-            let mut b = SceneBuilder::new("t");
-            let m = b.material(white());
-            let mut v: Vec<Vec3> = (0..4).map(|k| quad[(start + k) % 4]).collect();
-            if !front {
-                v.reverse();
-            }
-            b.face("g", v, m);
-            let s = b.build().unwrap();
-            assert_eq!(s.report.nonplanar_split, 1);
-            let mut sets: Vec<Vec<[u32; 3]>> = s
-                .polygons
-                .iter()
-                .map(|p| {
-                    let mut t: Vec<[u32; 3]> = p
-                        .vertices
-                        .iter()
-                        .map(|v| v.to_array().map(f32::to_bits))
-                        .collect();
-                    t.sort();
-                    t
-                })
-                .collect();
-            sets.sort();
-            sets
-        };
-        let expected = triangles(true, 0);
-        assert_eq!(expected.len(), 2);
-        for start in 0..4 {
-            assert_eq!(
-                triangles(true, start),
-                expected,
-                "front from vertex {start}"
-            );
-            assert_eq!(
-                triangles(false, start),
-                expected,
-                "back from vertex {start}"
-            );
-        }
-    }
-
     /// A polygon given in plane coordinates, placed on a tilted plane away from the origin,
     /// with its unit normal and the map back to plane coordinates.
     fn tilted(v: &[(f32, f32)]) -> (Vec<Vec3>, Vec3, impl Fn(Vec3) -> (f32, f32)) {
