@@ -12,7 +12,8 @@
 //!    slivers, zero area) is **dropped** and counted;
 //! 3. a convex face is kept whole if planar (every vertex within `max(1e-5 L, tol)` of its
 //!    plane, `L` the face's size) and split into a fan of triangles from its first vertex
-//!    otherwise (the OBJ reading of a warped quad);
+//!    otherwise (the OBJ reading of a warped quad), or from the vertex an earlier face of
+//!    the same vertices was fanned from (the back of a two-sided surface);
 //! 4. a face that is not convex is rejected if its boundary crosses or touches itself, and
 //!    otherwise triangulated by ear clipping in its plane ([`super::triangulate`]).
 //!
@@ -205,6 +206,8 @@ pub(super) struct Duplicates {
     keys: Vec<[i64; 3]>,
     /// (canonical hash, face number, whether the canonical form runs reversed).
     hashes: Vec<(u128, u32, bool)>,
+    /// The first vertex (on the grid) of each face fanned so far, by canonical hash.
+    fans: FastMap<u128, [i64; 3]>,
 }
 
 impl Duplicates {
@@ -214,16 +217,41 @@ impl Duplicates {
             quantum,
             keys: Vec::new(),
             hashes: Vec::with_capacity(faces),
+            fans: FastMap::default(),
         }
     }
 
-    /// Adds a face.
-    pub fn add(&mut self, points: &[DVec3]) {
+    /// Where a warped face is to be fanned from: the vertex an earlier face of the same
+    /// vertices (either winding) was fanned from, if any, else its own first, which is
+    /// remembered. A two-sided warped surface (each face twice, back to back) then splits
+    /// into the same triangles on both sides; along crossing diagonals the back lies in
+    /// front of the face in places, where a point of it sees the face's twin fill its
+    /// hemisphere. (Fanning every face from a canonical vertex would do as well, but would
+    /// move the diagonal of single warped faces, as the Cornell box's red wall, away from
+    /// the first vertex's, the OBJ reading of a warped quad.)
+    pub fn fan_start(&mut self, points: &[DVec3]) -> usize {
+        self.quantise(points);
+        let (hash, _) = canonical_hash(&self.keys);
+        match self.fans.get(&hash) {
+            Some(first) => self.keys.iter().position(|k| k == first).unwrap_or(0),
+            None => {
+                self.fans.insert(hash, self.keys[0]);
+                0
+            }
+        }
+    }
+
+    fn quantise(&mut self, points: &[DVec3]) {
         self.keys.clear();
         for p in points {
             let q = (*p / self.quantum).round();
             self.keys.push([q.x as i64, q.y as i64, q.z as i64]);
         }
+    }
+
+    /// Adds a face.
+    pub fn add(&mut self, points: &[DVec3]) {
+        self.quantise(points);
         let (hash, reversed) = canonical_hash(&self.keys);
         let number = self.hashes.len() as u32;
         self.hashes.push((hash, number, reversed));

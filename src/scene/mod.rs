@@ -406,7 +406,15 @@ impl SceneBuilder {
         let mut groups = Vec::with_capacity(faces.len());
         for (index, (vertices, material, group)) in faces.into_iter().enumerate() {
             clean::clean(&vertices, tol, &mut cleaned);
-            let split = clean::split(&cleaned, tol).map_err(|m| face_error(index, group, m))?;
+            let mut split = clean::split(&cleaned, tol).map_err(|m| face_error(index, group, m))?;
+            if matches!(split, clean::Split::Fan(_)) {
+                let start = duplicates.fan_start(&cleaned.points);
+                if start > 0 {
+                    cleaned.points.rotate_left(start);
+                    cleaned.input.rotate_left(start);
+                    split = clean::split(&cleaned, tol).map_err(|m| face_error(index, group, m))?;
+                }
+            }
             let parts = match split {
                 clean::Split::Degenerate => {
                     report.degenerate_dropped += 1;
@@ -617,6 +625,42 @@ mod tests {
         assert_eq!(s.polygons.len(), 2);
         // The two halves of the warped quad are one surface (0.1 twist is under the crease).
         assert_eq!(s.polygons[0].surface, s.polygons[1].surface);
+    }
+
+    #[test]
+    fn a_warped_face_and_its_twin_split_into_the_same_triangles() {
+        // A two-sided warped quad: the face, then its back (the same vertices reversed)
+        // from every starting vertex.
+        let quad = [
+            Vec3::new(0.3, 0.0, 0.0),
+            Vec3::new(1.0, 0.1, 0.0),
+            Vec3::new(1.1, 0.0, 1.0),
+            Vec3::new(0.0, 0.2, 0.9),
+        ];
+        let corners = |p: &Polygon| {
+            let mut c: Vec<[u32; 3]> = p
+                .vertices
+                .iter()
+                .map(|v| v.to_array().map(f32::to_bits))
+                .collect();
+            c.sort();
+            c
+        };
+        for start in 0..4 {
+            let mut b = SceneBuilder::new("t");
+            let m = b.material(white());
+            b.face("g", quad.to_vec(), m);
+            let mut back: Vec<Vec3> = (0..4).map(|k| quad[(start + k) % 4]).collect();
+            back.reverse();
+            b.face("g", back, m);
+            let s = b.build().unwrap();
+            assert_eq!((s.report.nonplanar_split, s.polygons.len()), (2, 4));
+            let mut front: Vec<_> = s.polygons[..2].iter().map(corners).collect();
+            let mut twin: Vec<_> = s.polygons[2..].iter().map(corners).collect();
+            front.sort();
+            twin.sort();
+            assert_eq!(front, twin, "the back from vertex {start}");
+        }
     }
 
     /// A polygon given in plane coordinates, placed on a tilted plane away from the origin,
