@@ -53,6 +53,20 @@ fn hierarchical_radiosity_finds_the_furnace_value_inside_a_tessellated_sphere() 
 }
 
 #[test]
+fn the_display_takes_a_near_patch_through_its_own_kernel() {
+    // Two balls touching, seed 1, rho 0.5 (906 polygons): beside the contact the links
+    // from the other ball's patches into the clusters above a point's root, taken at the
+    // point through the points model scaled by the link's correction, brought 11.8 W/m^2
+    // where the whole hemisphere brings pi: RMS 6.5 %, the worst vertex +184 %. With each
+    // source patch's own kernel at the point: 3.9 % and +81 % (the rest is the solution's
+    // own error at the contact).
+    let mut settings = Settings::default();
+    settings.solver.method = Method::Hierarchical;
+    let e = errors(Shape::BallsTouching, 1, 0.5, &settings);
+    assert!(e.rms < 0.05 && e.max.abs() < 1.2, "{e:?}");
+}
+
+#[test]
 fn dense_radiosity_finds_the_furnace_value_on_curved_solids_slabs_concave_rooms_and_t_junctions() {
     let settings = gauss_seidel(600, None);
     // Measured over seeds 0 and 1 at 600 elements, RMS at most 0.21 % and the worst vertex

@@ -214,7 +214,10 @@ pub fn radiosity_at(
 
 /// How much more than the push gave `root` the links from patches into the clusters just
 /// above it (up to [`NEAR_CLUSTERS`] times its radius) bring `point`: each link's light at
-/// the point, less what the push gave the root for it. (Links between two clusters are
+/// the point, through the source patch's own kernel there, less what the push gave the
+/// root for it. (The points model from the point, scaled by the link's correction, can
+/// bring more than the hemisphere near a contact: beside two touching balls, 11.8 W/m^2
+/// where everything in view brings pi.) (Links between two clusters are
 /// judged more strictly and carry little each; see [`crate::solve::hierarchical`].)
 fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -> [f64; 3] {
     let h = &solution.hierarchy;
@@ -240,14 +243,18 @@ fn near_clusters(solution: &HierarchicalSolution, point: &Point, root: NodeId) -
                 Some(n) => n.dot(u).max(0.0) as f64,
                 None => lobe::cosine(u, r.normal),
             };
-            // At the point: the same model from the point, with its own cosine, scaled as
-            // the link's factor is.
-            let Some(correction) = l.correction() else {
-                // No model to move from the centre to the point: the push's value holds.
-                continue;
-            };
-            let at_point = link::cluster_factor_at(h, point.x, point.normal, l.source);
-            let f = l.visibility as f64 * (correction * at_point - l.factor as f64 * cosine);
+            // At the point: the source patch's own kernel there.
+            let s = h.node(l.source);
+            let (corners, len) = s.corners_f64();
+            let sphere = (s.centre.as_dvec3(), s.radius as f64);
+            let at_point = kernel::point_to_patch(
+                point.x,
+                point.normal,
+                &corners[..len],
+                s.normal.as_dvec3(),
+                sphere,
+            );
+            let f = l.visibility as f64 * (at_point - l.factor as f64 * cosine);
             let b = solution.radiosity[l.source as usize];
             for k in 0..3 {
                 sum[k] += f * b[k];
