@@ -67,6 +67,20 @@ fn the_display_takes_a_near_patch_through_its_own_kernel() {
 }
 
 #[test]
+fn the_display_moves_a_cluster_links_factor_by_the_models_change() {
+    // Inside a torus at rho 0.5, seeds 0 and 1: a cluster link whose model at its
+    // receiver's centre is nearly zero carries a correction of up to 207, and the model
+    // at a point scaled by it made the worst vertices +27 % and +35 % (RMS 0.86 % over the
+    // two). The factor moved by the model's change instead: RMS 0.29 %, worst -2.1 %.
+    let mut settings = Settings::default();
+    settings.solver.method = Method::Hierarchical;
+    for seed in [0, 1] {
+        let e = errors(Shape::TorusInside, seed, 0.5, &settings);
+        assert!(e.rms < 0.01 && e.max.abs() < 0.05, "seed {seed}: {e:?}");
+    }
+}
+
+#[test]
 fn dense_radiosity_finds_the_furnace_value_on_curved_solids_slabs_concave_rooms_and_t_junctions() {
     let settings = gauss_seidel(600, None);
     // Measured over seeds 0 and 1 at 600 elements, RMS at most 0.21 % and the worst vertex

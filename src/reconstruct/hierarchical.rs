@@ -315,11 +315,18 @@ impl Gather<'_> {
             self.patch(l.source, l.visibility);
             return;
         }
-        // The solver's model, the cluster seen as a disk of its projected area, at the
-        // point, scaled as the link's factor is.
+        // The link's factor, moved by how much the solver's model (the cluster seen as a
+        // disk of its projected area) changes from the receiver's centre to the point. The
+        // model at the centre is the factor over the link's correction. (Scaling the model
+        // at the point by the correction instead is ill-conditioned where the model at the
+        // centre is nearly zero, the source's patches facing away from it: inside a torus a
+        // correction of 207 made a factor of 35 at a point the patches do face.)
         let h = &solution.hierarchy;
         let scaled = match l.correction() {
-            Some(c) => c * link::cluster_factor_at(h, point.x, point.normal, l.source),
+            Some(c) => {
+                let at = link::cluster_factor_at(h, point.x, point.normal, l.source);
+                l.factor as f64 + at - l.factor as f64 / c
+            }
             // No model to move from the receiver's centre to the point: the link's factor.
             None => l.factor as f64,
         };
